@@ -1,11 +1,13 @@
-"""The graph model of a geared robot manipulator (THEORY.md section 1) and its JSON form.
+"""The graph model of a geared robot manipulator (docs/THEORY.md section 1) and its JSON form
+(docs/FORMAT.md; the JSON Schema atlas/data/grm.schema.json).
 
 A GRM is links (integers), a primary chain from the base to the end-effector, the input links
 (one per actuator, in column order), turning pairs ``[pivot, link, axis]`` (thin edges) and gear
 pairs ``[j, k]`` (heavy edges; the pair ``[j, k]`` carries the ratio symbol ``e_k_j``).
 
-This module only checks types and shapes; the structural rules (spanning tree, contiguous axes,
-transfer vertices, counts) live in :mod:`atlas.canonical`, which raises the same error class.
+A GRM file is validated against the JSON Schema first (atlas.schema); this module then checks
+the types the schema cannot pin down (1.0 is no link id); the structural rules (spanning tree,
+contiguous axes, transfer vertices, counts) live in :mod:`atlas.canonical`, which raises the same error class.
 """
 from __future__ import annotations
 
@@ -13,6 +15,8 @@ import json
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any
+
+from .schema import first_error, kind as _kind
 
 
 class GRMError(ValueError):
@@ -105,7 +109,15 @@ class GRM:
             raise GRMError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
         except RecursionError:
             raise GRMError(f"{source}: JSON nested too deeply") from None
-        return cls.from_json(obj)
+        except ValueError as exc:  # an integer of more than 4300 digits
+            raise GRMError(f"{source}: unreadable number in the JSON ({str(exc).split(':')[0]})") from None
+        problem = first_error(obj)
+        if problem is not None:
+            raise GRMError(f"{source}: {problem}")
+        try:
+            return cls.from_json(obj)
+        except GRMError as exc:
+            raise GRMError(f"{source}: {exc}") from None
 
     def relabel(self, links: dict[int, int] | None = None, labels: dict[str, str] | None = None) -> "GRM":
         """The same mechanism with links and/or axis labels renamed."""
@@ -118,12 +130,6 @@ class GRM:
             tuple((lm(a), lm(b)) for a, b in self.gear_pairs),
             self.name,
         )
-
-
-def _kind(v: Any) -> str:
-    kinds = {dict: "an object", list: "a list", str: "a string", bool: "a boolean", int: "an integer", float: "a number",
-             type(None): "null"}
-    return kinds.get(type(v), type(v).__name__)
 
 
 def _list(v: Any, where: str) -> list:

@@ -1,4 +1,4 @@
-"""Issue 6: `grm-atlas analyze` on any user graph (THEORY.md sections 1-7).
+"""Issue 6: `grm-atlas analyze` on any user graph (docs/THEORY.md sections 1-7).
 
 1. The paper's GRMs (fig1.json, fig3.json) are decomposed and evaluated as Sections 4.4 and 5 say.
 2. Every GRM of the 3-DOF atlas up to 10 links, exported and disguised (links renumbered, axes
@@ -869,7 +869,8 @@ def test_forty_dof_refused_quickly():
 
 def test_too_many_gear_pairs_refused_quickly():
     doc = example("fig1")
-    doc["gear_pairs"] = doc["gear_pairs"] * 50
+    # distinct pairs: a pair written twice is refused earlier, by the schema (docs/FORMAT.md)
+    doc["gear_pairs"] = [[100 + i, 101 + i] for i in range(250)]
     t = time.perf_counter()
     assert_one_line_error(invoke(["analyze", "-"], input=json.dumps(doc)), "250 gear pairs", "200")
     assert time.perf_counter() - t < 5

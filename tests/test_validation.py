@@ -110,7 +110,7 @@ SINGULAR_SYSTEM = {
 STRUCTURAL = [
     # thin edges not a spanning tree
     ("cycle", mutated(turning_pairs=appended("turning_pairs", [5, 6, "d"])), ["cycle", "[5, 6, 'd']", "5-0-4-6"]),
-    ("duplicate-turning-pair", mutated(turning_pairs=appended("turning_pairs", [0, 1, "a"])), ["cycle", "[0, 1, 'a']"]),
+    ("duplicate-turning-pair", mutated(turning_pairs=appended("turning_pairs", [0, 1, "a"])), ["turning_pairs[8]", "[0, 1, 'a']", "repeated", "turning_pairs[0]"]),
     ("disconnected-link", mutated(turning_pairs=appended("turning_pairs", [20, 21, "z"])), ["link 20", "not connected"]),
     ("link-only-in-gear-pairs", mutated(gear_pairs=with_pair("gear_pairs", 0, [5, 99])), ["gear pair [5, 99]", "link 99"]),
     ("link-only-in-gear-pairs-first", mutated(gear_pairs=with_pair("gear_pairs", 2, [42, 8])), ["[42, 8]", "link 42"]),
@@ -129,7 +129,7 @@ STRUCTURAL = [
     ("primary-not-from-base", mutated(primary=[0, 2, 3]), ["primary", "link 2", "link 0"]),
     ("primary-repeats-axis", mutated(turning_pairs=with_pair("turning_pairs", 5, [1, 2, "a"])), ["primary", "axis 'a'", "joint 2", "1-2"]),
     ("primary-repeats-link", mutated(primary=[0, 1, 2, 1]), ["primary", "repeats link 1"]),
-    ("primary-only-base", mutated(primary=[0]), ["'primary'"]),
+    ("primary-only-base", mutated(primary=[0]), ["primary:", "the base and at least one more link"]),
     ("primary-unknown-link", mutated(primary=[0, 1, 2, 99]), ["primary", "link 99"]),
     # inputs
     ("input-not-on-base", mutated(inputs=[1, 5, 6]), ["input link 6", "base 0", "link 4"]),
@@ -170,9 +170,9 @@ TYPES = [
     ("missing-primary", mutated(primary=lambda d: d.pop("primary")), ["missing field 'primary'"]),
     ("missing-inputs", mutated(inputs=lambda d: d.pop("inputs")), ["missing field 'inputs'"]),
     ("missing-turning-pairs", mutated(turning_pairs=lambda d: d.pop("turning_pairs")), ["missing field 'turning_pairs'"]),
-    ("inputs-not-list", mutated(inputs=5), ["'inputs'", "list"]),
-    ("primary-object", mutated(primary={"base": 0}), ["'primary'", "list", "object"]),
-    ("name-not-string", mutated(name=5), ["'name'", "string"]),
+    ("inputs-not-list", mutated(inputs=5), ["inputs:", "list", "integer 5"]),
+    ("primary-object", mutated(primary={"base": 0}), ["primary:", "list", "object"]),
+    ("name-not-string", mutated(name=5), ["name:", "string", "integer 5"]),
     ("top-level-list", [FIG1], ["JSON object", "list"]),
     ("top-level-null", None, ["JSON object", "null"]),
     ("top-level-string", "fig1", ["JSON object", "string"]),
