@@ -1,6 +1,6 @@
 """Structural validation, Tsai's canonical form, transfer vertices and the isomorphism key.
 
-THEORY.md section 1 (canonical form: every coaxial group re-hung as a star on its member nearest
+docs/THEORY.md section 1 (canonical form: every coaxial group re-hung as a star on its member nearest
 the base) and section 6 (isomorphism key with pynauty).
 """
 from __future__ import annotations
@@ -61,7 +61,7 @@ def _fmt_edge(e) -> str:
 
 
 def analyse(grm: GRM) -> Structure:
-    """Check every structural rule of THEORY.md section 1; return the canonical form."""
+    """Check every structural rule of docs/THEORY.md section 1; return the canonical form."""
     base = grm.base
     links = set()
     for a, b, _ in grm.turning_pairs:
@@ -279,7 +279,7 @@ def _circuit(j, k, parent, plabel, depth, e) -> Circuit:
 
 # --------------------------------------------------------------------------- isomorphism key
 
-# Colour classes of the nauty encoding, in a fixed order (THEORY.md section 6).
+# Colour classes of the nauty encoding, in a fixed order (docs/THEORY.md section 6).
 ROLE_BASE, ROLE_PRIMARY, ROLE_PRIMARY_INPUT, ROLE_EE, ROLE_EE_INPUT, ROLE_SEC_INPUT, ROLE_SEC = range(7)
 CLASS_THIN, CLASS_GEAR, CLASS_AXIS = 7, 8, 9
 N_CLASSES = 10

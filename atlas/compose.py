@@ -1,4 +1,4 @@
-"""Units placed into a GRM graph (THEORY.md section 4).
+"""Units placed into a GRM graph (docs/THEORY.md section 4).
 
 A composition is a multiset of MTL items: a :class:`Disjointed` MTL (an IU on the base, then TUs
 on links 1..k-1) or a :class:`Jointed` pair of MTLs sharing one JU on primary link m. Placing a

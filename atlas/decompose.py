@@ -1,4 +1,4 @@
-"""Decomposition of a GRM graph into MTLs of catalogue units (THEORY.md sections 3 and 4).
+"""Decomposition of a GRM graph into MTLs of catalogue units (docs/THEORY.md sections 3 and 4).
 
 The inverse of :func:`atlas.compose.compose`: given any valid GRM (any link ids, any base, any axis
 names, gear pairs written either way round) find every multiset of MTL items that composes to it,

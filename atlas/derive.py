@@ -1,4 +1,4 @@
-"""Derive the unit atlas from structural rules instead of trusting the table (THEORY.md section 8).
+"""Derive the unit atlas from structural rules instead of trusting the table (docs/THEORY.md section 8).
 
 A *local unit* is drawn on its primary link ``p`` with the port links (``x``, ``y`` for a
 disjointed unit; ``xU``, ``xL``, ``yU``, ``yL`` for a jointed unit) and up to a few private links

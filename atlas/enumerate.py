@@ -1,4 +1,4 @@
-"""Enumeration of GRMs from units (THEORY.md sections 4 and 6), as small stages:
+"""Enumeration of GRMs from units (docs/THEORY.md sections 4 and 6), as small stages:
 
 ``mtl_items`` (every admissible MTL or jointed pair within the link budget)
 -> ``candidates`` (multisets of items of total width n, pruned by the budget while generated)

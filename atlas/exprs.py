@@ -28,7 +28,7 @@ def symbol(name: str) -> sympy.Symbol:
 
 
 def ratio_name(j, k) -> str:
-    """The ratio symbol of gear pair [j, k] (THEORY.md section 2): e_k_j."""
+    """The ratio symbol of gear pair [j, k] (docs/THEORY.md section 2): e_k_j."""
     return f"e_{link_token(k)}_{link_token(j)}"
 
 

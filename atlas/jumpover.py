@@ -1,4 +1,4 @@
-"""The jump-over effect (THEORY.md section 5; seed section 5, Eq. 34-40).
+"""The jump-over effect (docs/THEORY.md section 5; seed section 5, Eq. 34-40).
 
 An entry ``A[r, c]`` of the structure matrix (rows joints, columns actuators) that is not
 identically zero but can vanish for admissible gear ratios -- its numerator after cancellation is
@@ -449,7 +449,7 @@ def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None) -> list[
 
 
 def torques(A_num: Sequence[Sequence[Fraction]], xi: Sequence[Fraction]) -> list[Fraction]:
-    """Joint torques tau = A xi (THEORY.md section 2)."""
+    """Joint torques tau = A xi (docs/THEORY.md section 2)."""
     if any(len(row) != len(xi) for row in A_num):
         raise GRMError(f"{len(xi)} actuator torques given for a matrix with {len(A_num[0]) if A_num else 0} columns")
     xs = [_exact(v, f"xi[{i}]") for i, v in enumerate(xi)]

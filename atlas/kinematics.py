@@ -1,4 +1,4 @@
-"""Tsai's simultaneous method (THEORY.md section 2), for a whole GRM and locally for a unit.
+"""Tsai's simultaneous method (docs/THEORY.md section 2), for a whole GRM and locally for a unit.
 
 Unknowns are the relative rotations t_v = q_{v, pivot(v)} of the canonical thin tree; one
 fundamental-circuit equation q_{j,c} = e_k_j q_{k,c} per gear pair. Given the rotations of the

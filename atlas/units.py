@@ -1,4 +1,4 @@
-"""The unit catalogue (THEORY.md section 3), read from package data; gains derived by the solver.
+"""The unit catalogue (docs/THEORY.md section 3), read from package data; gains derived by the solver.
 
 Local link names: ``p`` the primary link, ``x``/``y`` (IU, TU) or ``xU``/``xL``/``yU``/``yL`` (JU)
 the ports, digits for private links. Local axes: ``A`` before p, ``B`` after p, others private.
@@ -76,7 +76,7 @@ class Unit:
 
     @property
     def cost(self) -> int:
-        """Links the unit adds to a GRM (THEORY.md section 4 counting): its links less p, less the
+        """Links the unit adds to a GRM (docs/THEORY.md section 4 counting): its links less p, less the
         link it receives, less the one it hands on (for a JU: less both of each)."""
         return self.n_links - (3 if self.kind == "JU" else 2)
 

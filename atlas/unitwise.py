@@ -1,4 +1,4 @@
-"""The paper's unit-by-unit evaluation of the structure matrix (Eq. 12-27, THEORY.md section 4).
+"""The paper's unit-by-unit evaluation of the structure matrix (Eq. 12-27, docs/THEORY.md section 4).
 
 No simultaneous solve: each column is built from the forward gains of the units along its MTL.
 The same code runs on sympy expressions (exact, symbolic) and on Fractions (a fast check at a

@@ -247,7 +247,7 @@ def test_scrambled_paper_grm(name):
 
 @pytest.mark.parametrize("ju,tu", [("JU-2", "TU-5"), ("JU-4", "TU-8"), ("JU-5", "TU-7")])
 def test_jointed_equals_disjointed(ju, tu):
-    """THEORY.md section 4: JU-2/4/5 whose lower output is the next primary link, with the upper
+    """docs/THEORY.md section 4: JU-2/4/5 whose lower output is the next primary link, with the upper
     sub-MTL continuing, is the same mechanism as two disjointed MTLs with TU-5/8/7."""
     items = [Jointed(1, ju, ("IU-1",), ("IU-2",), ("TU-1",), ()), Disjointed(("IU-1",))]
     comp = compose(3, items)

@@ -1,4 +1,4 @@
-"""The unit atlas derived from the structural rules (THEORY.md section 8; atlas.derive).
+"""The unit atlas derived from the structural rules (docs/THEORY.md section 8; atlas.derive).
 
 The JU derivation (7 links) takes a few seconds; everything here runs in well under a minute.
 """

@@ -126,7 +126,7 @@ def test_small_counts():
 
 
 def test_ju_lower_output_next_primary_is_also_disjointed(atlas_3_10):
-    """THEORY.md section 4: JU-2/4/5 with the lower output as the next primary link duplicate
+    """docs/THEORY.md section 4: JU-2/4/5 with the lower output as the next primary link duplicate
     a disjointed GRM: such GRMs carry both compositions and count as disjointed."""
     recs, _ = atlas_3_10
     both = [r for r in recs if any(d["all_disjointed"] for d in r.decompositions) and any(not d["all_disjointed"] for d in r.decompositions)]

@@ -1,4 +1,4 @@
-"""Jump-over detection (THEORY.md section 5, seed Eq. 34-40)."""
+"""Jump-over detection (docs/THEORY.md section 5, seed Eq. 34-40)."""
 from fractions import Fraction
 
 import pytest

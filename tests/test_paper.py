@@ -1,4 +1,4 @@
-"""Reproduction of the paper's tables and equations (THEORY.md section 7)."""
+"""Reproduction of the paper's tables and equations (docs/THEORY.md section 7)."""
 from pathlib import Path
 
 import pytest

@@ -1,4 +1,4 @@
-"""Property tests: presentation changes never change the mechanism (THEORY.md sections 1, 2, 6).
+"""Property tests: presentation changes never change the mechanism (docs/THEORY.md sections 1, 2, 6).
 
 For a GRM g and a presentation change (rename axis labels, renumber links, reorder turning / gear
 pairs, reorder inputs, flip gear pairs, re-hang coaxial links on other members of their coaxial

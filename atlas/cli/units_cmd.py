@@ -16,7 +16,7 @@ def _gain_text(d: dict) -> str:
 @click.command("units")
 @format_option(("table", "json"))
 @click.option("--extended", is_flag=True, help="Include the extended units (IU-3y, IU-5y, TU-10y); with --derive: drop the rule 'the output y carries nothing'.")
-@click.option("--derive", "derive_", is_flag=True, help="Derive the units from the structural rules (THEORY.md section 8) and match them to the catalogue.")
+@click.option("--derive", "derive_", is_flag=True, help="Derive the units from the structural rules (docs/THEORY.md section 8) and match them to the catalogue.")
 @click.option("--max-links", type=int, default=None, help="With --derive: most links of a derived IU/TU (default 5).")
 @click.option("--jointed", is_flag=True, help="With --derive: also derive the jointed units (7 links, 2 DOF).")
 def units_command(fmt, extended, derive_, max_links, jointed):
