@@ -285,6 +285,27 @@ def test_theory_examples_are_what_the_tool_computes():
                         ["0", "e_6_5*e_7_6*e_8_7*e_3_8", "0"]])
 
 
+def test_theory_catalogue_entry_and_its_placement_in_fig1():
+    """THEORY.md section 4 quotes JU-1's catalogue entry and places it in Fig. 1a by hand."""
+    text = (DOCS / "THEORY.md").read_text()
+    [block] = re.findall(r"```json\n(.*?)```", text, re.S)
+    catalogue = json.loads((ROOT / "atlas" / "data" / "units.json").read_text())
+    assert json.loads(block) == catalogue["JU-1"]
+    links = {"p": 1, "xU": 5, "xL": 4, "1": 6, "2": 7, "yU": 8, "yL": 2}
+    axes = {"A": "a", "B": "b", "C": "d"}
+    fig1 = load_example("fig1")
+    gears = [(links[j], links[k]) for j, k in catalogue["JU-1"]["gears"]]
+    assert set(gears) < set(fig1.gear_pairs) and set(fig1.gear_pairs) - set(gears) == {(8, 3)}
+    placed = [(links[a], links[b], axes[lab]) for a, b, lab in catalogue["JU-1"]["thin"]]
+    st = analyse(fig1)  # canonical form: parent and axis of every link
+    for pivot, link, lab in placed:
+        assert st.plabel[link] == lab
+        # a link on axis a (the base's joint axis) is re-hung on the base; the others stay
+        assert st.parent[link] == (fig1.base if lab == "a" else pivot)
+    flat = " ".join(text.split())
+    assert "`[5, 6] [6, 7] [7, 8] [4, 2]`" in flat and "`[0, 5, a] [0, 4, a] [0, 7, a]`" in flat
+
+
 # ============================================================================ (c) what the schema rejects
 
 # The cases of tests/test_validation.py a JSON Schema expresses: types, shapes, required fields,
