@@ -98,6 +98,11 @@ def _markdown_refs(path: Path):
     for tok in BACKTICK.findall(text):
         if _looks_like_path(tok.strip(), path.parent):
             yield tok.strip(), False
+    # and paths in running text (db/JOINTED_UNITS.md: "Rules: docs/THEORY.md section 8")
+    prose = BACKTICK.sub(" ", re.sub(r"```.*?```", " ", text, flags=re.S))
+    prose = MD_LINK.sub(" ", prose)
+    for tok in _plain_refs(prose, path.parent):
+        yield tok, False
 
 
 def _plain_refs(text: str, where: Path = ROOT):
@@ -164,10 +169,11 @@ def test_module_docstrings_name_existing_files():
 def test_link_checker_catches_a_dangling_reference(tmp_path):
     """The checker itself: a dangling link, backticked path and docstring path are all caught."""
     md = tmp_path / "x.md"
-    md.write_text("See [the theory](THEORY.md), `atlas/nowhere.py` and `docs/FORMAT.md`.\n")
+    md.write_text("See [the theory](THEORY.md), `atlas/nowhere.py` and `docs/FORMAT.md`.\n"
+                  "Rules: db/NOTES.md section 8, e.g. and/or 1/e_k_j.\n")
     refs = [t for t, _ in _markdown_refs(md)]
-    assert refs == ["THEORY.md", "atlas/nowhere.py", "docs/FORMAT.md"]
-    assert [_resolves(t, tmp_path) for t in refs] == [False, False, True]
+    assert refs == ["THEORY.md", "atlas/nowhere.py", "docs/FORMAT.md", "db/NOTES.md"]
+    assert [_resolves(t, tmp_path) for t in refs] == [False, False, True, False]
     assert list(_plain_refs("Rules: THEORY.md section 8, see atlas/derive.py.")) == ["THEORY.md", "atlas/derive.py"]
     assert not _resolves("THEORY.md", ROOT / "atlas")
 
@@ -286,7 +292,7 @@ def test_theory_examples_are_what_the_tool_computes():
 
 
 def test_theory_catalogue_entry_and_its_placement_in_fig1():
-    """THEORY.md section 4 quotes JU-1's catalogue entry and places it in Fig. 1a by hand."""
+    """docs/THEORY.md section 4 quotes JU-1's catalogue entry and places it in Fig. 1a by hand."""
     text = (DOCS / "THEORY.md").read_text()
     [block] = re.findall(r"```json\n(.*?)```", text, re.S)
     catalogue = json.loads((ROOT / "atlas" / "data" / "units.json").read_text())
