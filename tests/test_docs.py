@@ -112,9 +112,16 @@ def _plain_refs(text: str, where: Path = ROOT):
             yield tok
 
 
+def _command_names():
+    import click
+
+    # list_commands, not cli.commands: a lazily loading group registers commands on demand
+    return sorted(cli.list_commands(click.Context(cli)))
+
+
 def _help_texts():
     out = {"grm-atlas --help": ok("--help").stdout}
-    for name in sorted(cli.commands):
+    for name in _command_names():
         out[f"grm-atlas {name} --help"] = ok(name, "--help").stdout
     return out
 
@@ -141,7 +148,7 @@ def test_markdown_links_exist(path):
 
 def test_help_texts_name_existing_files():
     texts = _help_texts()
-    assert len(texts) == len(cli.commands) + 1 >= 13
+    assert len(texts) == len(_command_names()) + 1 >= 13
     found = 0
     for cmd, text in texts.items():
         text = " ".join(text.split())  # click wraps help lines
