@@ -56,8 +56,13 @@ class Params:
         return {"dofs": list(self.dofs), "max_links": self.max_links, "units": self.units, "jointed": self.jointed}
 
 
+MAX_DOF = 12
+
+
 def parse_dof(text: str) -> tuple[int, ...]:
     """'3' or '1-3'."""
+    if len(text) > 12:  # int() of a 5000-digit text fails with a traceback, and echoing it is no help
+        raise GRMError(f"--dof must be N or N-M (at most {MAX_DOF}), got {len(text)} characters")
     try:
         if "-" in text:
             a, b = text.split("-", 1)
@@ -68,8 +73,8 @@ def parse_dof(text: str) -> tuple[int, ...]:
         raise GRMError(f"--dof must be N or N-M, got {text!r}") from None
     if lo < 1 or hi < lo:
         raise GRMError(f"--dof range {text!r} is empty or starts below 1")
-    if hi > 12:
-        raise GRMError(f"--dof {hi} is beyond what this tool enumerates (12)")
+    if hi > MAX_DOF:
+        raise GRMError(f"--dof {hi} is beyond what this tool enumerates ({MAX_DOF})")
     return tuple(range(lo, hi + 1))
 
 

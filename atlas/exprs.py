@@ -39,6 +39,15 @@ def ratio(j, k) -> sympy.Symbol:
 _SYM = r"e_[A-Za-z0-9]+_[A-Za-z0-9]+"
 _TOKEN = re.compile(rf"\s*(?:(?P<num>\d+(?:\.\d+)?)|(?P<sym>{_SYM})|(?P<op>\*\*|[-+*/^()]))")
 MAX_TEXT = 20000
+# Bounds on every number read from text (command line, file or database), checked on the text
+# before any conversion: Python's int() refuses more than 4300 digits with a traceback, and
+# Fraction('1e999999999') computes 10**999999999 for minutes.
+MAX_NUMBER_CHARS = 64  # a number's whole text
+MAX_DIGITS = 40  # digits of one integer, mantissa, numerator or denominator
+MAX_EXPONENT = 40  # |n| in 1.5e-n
+MAX_POWER_DIGITS = 1000  # digits of a number raised to a power inside an expression
+NUMBER_HELP = (f"exact: 3/2, -2, 0.5, 1.5e3; at most {MAX_DIGITS} digits per integer part "
+               f"and exponents within +-{MAX_EXPONENT}")
 
 
 class ParseError(GRMError):
@@ -117,7 +126,10 @@ class _Parser:
             self.take()
             e = self.unary()
             if not (e.is_Integer and abs(int(e)) <= 64):
-                raise ParseError(f"only small integer powers are allowed in {self.text!r}")
+                raise ParseError(f"only small integer powers are allowed in {shown(self.text)}")
+            if b.is_Rational and max(len(str(abs(b.p))), len(str(b.q))) * abs(int(e)) > MAX_POWER_DIGITS:
+                # ((9**64)**64)**64 would have 10^5 digits: refused before sympy computes it
+                raise ParseError(f"a power in {shown(self.text)} has more than {MAX_POWER_DIGITS} digits")
             return b ** e
         return b
 
@@ -126,6 +138,8 @@ class _Parser:
             raise ParseError(f"expression {self.text!r} ends too early")
         kind, val = self.take()
         if kind == "num":
+            if sum(ch.isdigit() for ch in val) > MAX_DIGITS:
+                raise ParseError(f"number {shown(val)} in an expression has more than {MAX_DIGITS} digits")
             return sympy.Rational(val) if "." not in val else sympy.Rational(Fraction(val))
         if kind == "sym":
             if self.allowed is not None and val not in self.allowed:
@@ -140,15 +154,49 @@ class _Parser:
         raise ParseError(f"unexpected {val!r} in expression {self.text!r}")
 
 
+_DECIMAL = re.compile(r"(?P<sign>[+-]?)(?P<int>\d*)(?:\.(?P<frac>\d*))?(?:[eE](?P<exp>[+-]?\d+))?")
+_INTEGER = re.compile(r"[+-]?\d+")
+
+
+def shown(text: str, width: int = 24) -> str:
+    """``text`` quoted for a message, cut to ``width`` characters (a 5000-digit argument is not echoed)."""
+    return repr(text) if len(text) <= width else repr(text[:width]) + f"... ({len(text)} characters)"
+
+
 def parse_number(text: str, what: str) -> Fraction:
-    """An exact rational: '3/2', '-2', '0.25'."""
-    try:
-        if "/" in text:
-            a, b = text.split("/", 1)
-            return Fraction(int(a), int(b))
-        return Fraction(text)
-    except (ValueError, ZeroDivisionError):
-        raise GRMError(f"{what}: {text!r} is not an exact number such as 3/2 or -0.5") from None
+    """An exact rational: '3/2', '-2', '0.25', '1.5e3'.
+
+    Bounded on the text before anything is converted: at most MAX_NUMBER_CHARS characters,
+    MAX_DIGITS digits in each integer part and exponents within +-MAX_EXPONENT (GRMError otherwise)."""
+    if not isinstance(text, str):
+        raise GRMError(f"{what}: {text!r} is not an exact number such as 3/2 or -0.5")
+    t = text.strip()
+    if len(t) > MAX_NUMBER_CHARS:
+        raise GRMError(f"{what}: {shown(t)} is longer than {MAX_NUMBER_CHARS} characters")
+    if "/" in t:
+        a, b = (x.strip() for x in t.split("/", 1))
+        if not (_INTEGER.fullmatch(a) and _INTEGER.fullmatch(b)):
+            raise GRMError(f"{what}: {shown(t)} is not an exact number such as 3/2 or -0.5")
+        for part in (a, b):
+            _check_digits(part.lstrip("+-"), t, what)
+        if int(b) == 0:
+            raise GRMError(f"{what}: {shown(t)} divides by zero")
+        return Fraction(int(a), int(b))
+    m = _DECIMAL.fullmatch(t)
+    if not m or not (m["int"] or m["frac"]):
+        raise GRMError(f"{what}: {shown(t)} is not an exact number such as 3/2 or -0.5")
+    _check_digits((m["int"] or "") + (m["frac"] or ""), t, what)
+    exp = m["exp"]
+    if exp is not None:
+        digits = exp.lstrip("+-").lstrip("0") or "0"
+        if len(digits) > len(str(MAX_EXPONENT)) or int(digits) > MAX_EXPONENT:
+            raise GRMError(f"{what}: the exponent of {shown(t)} is outside +-{MAX_EXPONENT}")
+    return Fraction(t)
+
+
+def _check_digits(digits: str, t: str, what: str) -> None:
+    if len(digits.lstrip("0")) > MAX_DIGITS:
+        raise GRMError(f"{what}: {shown(t)} has more than {MAX_DIGITS} digits")
 
 
 def canonical(expr) -> sympy.Expr:

@@ -419,12 +419,19 @@ def _point(free: set[str], ratios: Mapping[str, object], known=None) -> dict[str
     return p
 
 
-def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None) -> list[list[Fraction]]:
+def entry_name(r: int, c: int, inputs: Sequence[int] | None = None) -> str:
+    """How messages name entry A[r, c] (0-based indices): 'joint 2, input 5' as the paper says,
+    with the input link of column c; 'joint 2, column 3' (1-based) when the inputs are unknown."""
+    return f"joint {r + 1}, input {inputs[c]}" if inputs is not None else f"joint {r + 1}, column {c + 1}"
+
+
+def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None, inputs: Sequence[int] | None = None) -> list[list[Fraction]]:
     """The exact numeric structure matrix at the given ratios.
 
     ``known``: further symbol names that may be given although ``A`` does not contain them (for
-    example all ratio symbols of the GRM). Raises GRMError for missing, unknown or zero ratios and
-    for ratios at which a denominator of ``A`` vanishes.
+    example all ratio symbols of the GRM). ``inputs``: the input links of the columns, for
+    messages. Raises GRMError for missing, unknown or zero ratios and for ratios at which a
+    denominator of ``A`` vanishes.
     """
     if not isinstance(A, sympy.MatrixBase):
         A = sympy.Matrix(A)
@@ -441,7 +448,7 @@ def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None) -> list[
             dv = _ev(d, p)
             if dv == 0:
                 raise GRMError(
-                    f"these ratios make a denominator vanish in entry A[{r}][{c}] (joint {r + 1}): {canonical(e)}"
+                    f"these ratios make a denominator vanish in the entry of {entry_name(r, c, inputs)}: {canonical(e)}"
                 )
             row.append(_ev(n, p) / dv)
         out.append(row)
@@ -452,7 +459,7 @@ def torques(A_num: Sequence[Sequence[Fraction]], xi: Sequence[Fraction]) -> list
     """Joint torques tau = A xi (THEORY.md section 2)."""
     if any(len(row) != len(xi) for row in A_num):
         raise GRMError(f"{len(xi)} actuator torques given for a matrix with {len(A_num[0]) if A_num else 0} columns")
-    xs = [_exact(v, f"xi[{i}]") for i, v in enumerate(xi)]
+    xs = [_exact(v, f"actuator torque {i + 1}") for i, v in enumerate(xi)]
     return [sum((Fraction(a) * b for a, b in zip(row, xs)), Fraction(0)) for row in A_num]
 
 

@@ -100,7 +100,9 @@ class GRM:
         if not text.strip():
             raise GRMError(f"{source}: empty input, expected a GRM JSON object")
         try:
-            obj = json.loads(text)
+            obj = json.loads(text, parse_int=_bounded_int)
+        except GRMError as exc:  # from _bounded_int
+            raise GRMError(f"{source}: {exc}") from None
         except json.JSONDecodeError as exc:
             raise GRMError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
         except RecursionError:
@@ -118,6 +120,17 @@ class GRM:
             tuple((lm(a), lm(b)) for a, b in self.gear_pairs),
             self.name,
         )
+
+
+MAX_INT_DIGITS = 40
+
+
+def _bounded_int(text: str) -> int:
+    """json.loads' parse_int: int() of more than 4300 digits raises ValueError (a traceback)."""
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise GRMError(f"an integer with {len(text.lstrip('-'))} digits in the JSON (at most {MAX_INT_DIGITS}); "
+                       "link ids are small integers")
+    return int(text)
 
 
 def _kind(v: Any) -> str:

@@ -7,6 +7,9 @@ from dataclasses import dataclass
 from .model import GRMError
 
 TOKENS = ("0", "x", "*")
+# matching tries column permutations: a pattern is at most as large as the largest DOF enumerated
+MAX_ROWS = 12
+MAX_TEXT = 1000
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,10 @@ class Pattern:
 def parse_pattern(text: str, dof: int | None = None) -> Pattern:
     if not isinstance(text, str) or not text.strip():
         raise GRMError("--pattern is empty: write rows separated by '/', entries 0, x or *")
+    if len(text) > MAX_TEXT:
+        raise GRMError(f"--pattern is longer than {MAX_TEXT} characters (at most {MAX_ROWS} rows)")
+    if text.count("/") >= MAX_ROWS:
+        raise GRMError(f"--pattern has {text.count('/') + 1} rows; at most {MAX_ROWS}")
     rows = []
     for i, part in enumerate(text.split("/")):
         toks = part.split()

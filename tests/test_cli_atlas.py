@@ -209,19 +209,24 @@ def test_counts_formats(db310, all310):
         assert (r["total"], r["jointed"], r["jump_over"], r["disjointed"]) == (
             w["total"], w["jointed"], w["jump_over"], w["total"] - w["jointed"])
     table = ok("counts", "--db", db310).stdout.splitlines()
-    assert table[0].split() == ["dof", "links", "total", "disjointed", "jointed", "jump-over"]
+    assert table[0].split() == ["dof", "links", "total", "disjointed", "jointed", "jump_over"]
+    assert set(table[1]) == {"-", " "}
+    assert [[int(x) for x in ln.split()] for ln in table[2:-1]] == [list(r.values()) for r in rows]
     assert table[-1].split() == ["all", str(len(all310)), str(sum(not g["jointed"] for g in all310)),
                                  str(sum(g["jointed"] for g in all310)), str(sum(bool(g["jump_over"]) for g in all310))]
-    assert len(table) == len(rows) + 2
-    got = list(csv.DictReader(io.StringIO(ok("counts", "--db", db310, "--format", "csv").stdout)))
-    assert [{k: int(v) for k, v in r.items()} for r in got] == rows
+    assert len(table) == len(rows) + 3
+    for fmt, sep in (("csv", ","), ("tsv", "\t")):
+        got = list(csv.DictReader(io.StringIO(ok("counts", "--db", db310, "--format", fmt).stdout), delimiter=sep))
+        assert [{k: int(v) for k, v in r.items()} for r in got] == rows
+    assert [json.loads(ln) for ln in ok("counts", "--db", db310, "--format", "jsonl").stdout.splitlines()] == rows
 
 
 def test_counts_of_an_empty_atlas(tmp_path):
     db = tmp_path / "e.sqlite"
     ok("enumerate", "--dof", "1", "--max-links", "2", "--jointed", "only", "--db", db, "-q")  # no 1-DOF jointed GRM
     assert counts_of(db) == []
-    assert ok("counts", "--db", db).stdout.split() == ["dof", "links", "total", "disjointed", "jointed", "jump-over"]
+    assert ok("counts", "--db", db).stdout.split() == ["dof", "links", "total", "disjointed", "jointed", "jump_over",
+                                                        "---", "-----", "-----", "----------", "-------", "---------"]
 
 
 # ------------------------------------------------------------------ list
@@ -269,7 +274,12 @@ def test_list_filters(db310, all310, args, pred):
     got = json.loads(r.stdout)
     assert [g["key"] for g in got] == want
     for g in got:
-        assert set(g) >= {"key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units", "decompositions"}
+        assert list(g) == ["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"]
+    by_key = {g["key"]: g for g in all310}
+    for g in json.loads(ok("list", "--db", db310, *args, "--format", "json", "--fields", "key,decompositions,jump_over").stdout):
+        full = by_key[g["key"]]
+        assert g == {"key": full["key"], "decompositions": [d["text"] for d in full["decompositions"]],
+                     "jump_over": bool(full["jump_over"])}
 
 
 def test_list_filters_are_not_vacuous(all310):
@@ -287,19 +297,21 @@ def test_list_limit_and_formats(db310, all310):
     assert [g["key"] for g in json.loads(ok("list", "--db", db310, *pat, "--limit", "3", "--format", "json").stdout)] == want
     r = ok("list", "--db", db310, "--links", "9")
     lines = r.stdout.splitlines()
-    assert lines[0].split() == ["key", "dof", "links", "kind", "jump-over", "pattern", "units"]
+    assert lines[0].split() == ["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"]
     nine = [g for g in all310 if g["links"] == 9]
-    assert [ln.split()[0] for ln in lines[1:]] == [g["key"] for g in nine]
+    assert [ln.split()[0] for ln in lines[2:]] == [g["key"] for g in nine]
     assert r.stderr == f"{len(nine)} GRMs\n"
     by_key = {g["key"]: g for g in nine}
-    for ln in lines[1:]:
-        k, dof, links, kind = ln.split()[:4]
-        assert kind == ("jointed" if by_key[k]["jointed"] else "disjointed") and links == "9" and dof == "3"
+    for ln in lines[2:]:
+        k, dof, links, gears, jointed, jump = ln.split()[:6]
+        assert jointed == str(by_key[k]["jointed"]).lower() and jump == str(bool(by_key[k]["jump_over"])).lower()
+        assert links == "9" and dof == "3" and int(gears) == len(by_key[k]["graph"]["gear_pairs"])
     rows = list(csv.DictReader(io.StringIO(ok("list", "--db", db310, "--links", "9", "--format", "csv").stdout)))
     assert [x["key"] for x in rows] == [g["key"] for g in nine]
+    tf = {True: "true", False: "false"}
     for x in rows:
         g = by_key[x["key"]]
-        assert (int(x["jointed"]), int(x["jump_over"]), x["pattern"]) == (int(g["jointed"]), int(bool(g["jump_over"])), g["pattern"])
+        assert (x["jointed"], x["jump_over"], x["pattern"]) == (tf[g["jointed"]], tf[bool(g["jump_over"])], g["pattern"])
         assert x["units"].split() == g["units"]
     # nothing matches: empty output, not an error
     r = ok("list", "--db", db310, "--links", "4", "--format", "json")
@@ -463,7 +475,10 @@ def test_export_jsonl_csv_and_filters(db310, all310):
     assert [r["key"] for r in rows] == [g["key"] for g in all310]
     for r, g in zip(rows, all310):
         assert json.loads(r["graph"]) == g["graph"] and json.loads(r["structure_matrix"]) == g["structure_matrix"]
-        assert int(r["jointed"]) == g["jointed"] and int(r["links"]) == g["links"]
+        assert r["jointed"] == ("true" if g["jointed"] else "false") and int(r["links"]) == g["links"]
+        assert r["jump_over_capable"] == ("true" if g["jump_over_capable"] else "false")
+        assert r["jump_over"] == " | ".join(j["condition"] for j in g["jump_over"])
+        assert r["decompositions"] == " | ".join(d["text"] for d in g["decompositions"])
     for args, pred in FILTERS[::3]:
         got = export_json(db310, *args)
         assert got == [g for g in all310 if pred(g)], args

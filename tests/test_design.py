@@ -44,12 +44,13 @@ def test_analyze_reports_paper_jump_overs():
 
 def test_design_finds_fig3_with_its_condition(db):
     key3 = canonicalize(analyse(load_example("fig3"))).key
-    r = CliRunner().invoke(cli, ["design", "--pattern", "x x x / 0 0 x / 0 x 0", "--max-links", "9", "--db", db, "--format", "json"])
+    r = CliRunner().invoke(cli, ["design", "--pattern", "x x x / 0 0 x / 0 x 0", "--max-links", "9", "--db", db, "--format", "json",
+                                 "--fields", "key,conditions,jump_over"])
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
-    keys = [m["key"] for m in out["matches"]]
-    assert key3 in keys
-    m = out["matches"][keys.index(key3)]
+    keys = [m["key"] for m in out]
+    assert key3 in keys and all(list(m) == ["key", "conditions", "jump_over"] for m in out)
+    m = out[keys.index(key3)]
     assert len(m["jump_over"]) == 1 and m["jump_over"][0]["joint"] == 2
     cond = m["conditions"][0]
     name, rhs = (x.strip() for x in cond.split("="))

@@ -134,7 +134,7 @@ def test_evaluate_fig3_on_and_off_condition(fig3):
 
 
 def test_evaluate_errors(fig3):
-    A, _ = fig3
+    A, inputs = fig3
     r = fig3_ratios()
     del r["e_4_8"], r["e_3_9"]
     with pytest.raises(GRMError, match=r"missing gear ratios: e_3_9, e_4_8"):
@@ -146,9 +146,12 @@ def test_evaluate_errors(fig3):
     with pytest.raises(GRMError, match=r"e_6_7 cannot be zero"):
         evaluate(A, fig3_ratios(e_6_7=F(0)))
     # e_6_7*e_9_6 = 1 violates Eq. (38): the denominator of A[1][1] vanishes
-    with pytest.raises(GRMError, match=r"denominator vanish in entry A\[1\]\[1\]") as exc:
-        evaluate(A, fig3_ratios(e_6_7=F(1, 3), e_9_6=F(3)))
+    # (1-based messages: joint 2, and the input link of the column, as the paper says "input 5")
+    with pytest.raises(GRMError, match=r"denominator vanish in the entry of joint 2, input 5:") as exc:
+        evaluate(A, fig3_ratios(e_6_7=F(1, 3), e_9_6=F(3)), inputs=inputs)
     assert "\n" not in str(exc.value)
+    with pytest.raises(GRMError, match=r"denominator vanish in the entry of joint 2, column 2:"):
+        evaluate(A, fig3_ratios(e_6_7=F(1, 3), e_9_6=F(3)))
     with pytest.raises(GRMError):
         evaluate(A, fig3_ratios(e_8_7=1.5))
     assert evaluate(A, fig3_ratios(e_8_7="7"))[1][1] == evaluate(A, fig3_ratios())[1][1]

@@ -8,17 +8,23 @@ from ..model import example_names, load_example
 from .common import emit_json, format_option, read_grm
 
 
+SAME_PATTERN_LIMIT = 200  # keys listed in the JSON report; the count is of all of them
+
+
 def atlas_place(rep: dict, db: str) -> dict:
-    """Whether the GRM is in the atlas, and the atlas GRMs with the same pattern."""
+    """Whether the GRM is in the atlas, and the atlas GRMs with the same pattern (the first
+    SAME_PATTERN_LIMIT keys, and how many there are)."""
     from ..pattern import parse_pattern
     from ..store import atlas as A
     from ..store.db import open_store
 
     store = open_store(db)
     rec = A.find_key(store, rep["key"])
-    pat = parse_pattern(rep["pattern"])
-    same = [r.key for r in A.query(store, A.Filters(dof=(rep["dof"],), pattern=pat, limit=200))]
-    return {"in_atlas": rec is not None, "atlas_key": rec.key if rec else None, "same_pattern": same}
+    f = A.Filters(dof=(rep["dof"],), pattern=parse_pattern(rep["pattern"]), limit=SAME_PATTERN_LIMIT)
+    same = [r.key for r in A.query(store, f)]
+    total = len(same) if len(same) < SAME_PATTERN_LIMIT else A.count(store, f)
+    return {"in_atlas": rec is not None, "atlas_key": rec.key if rec else None, "same_pattern": same,
+            "same_pattern_total": total}
 
 
 @click.command("analyze")
@@ -48,7 +54,13 @@ def analyze_command(file, example, db, published_only, fmt):
     click.echo("canonical form: " + ", ".join(f"{a}-{b} ({lab})" for a, b, lab in rep["canonical_form"]["turning_pairs"]))
     click.echo(f"inputs (columns): {', '.join(map(str, rep['inputs']))}")
     if rep["decompositions"]:
-        click.echo(f"decompositions ({len(rep['decompositions'])}{'+' if rep['decompositions_truncated'] else ''}):")
+        n = len(rep["decompositions"])
+        if not rep["decompositions_truncated"]:
+            click.echo(f"decompositions ({n}):")
+        elif rep["note"]:  # the search's budget ran out
+            click.echo(f"decompositions ({n} found before the search ran out of budget; there may be more):")
+        else:
+            click.echo(f"decompositions (the first {n}: the search stops at {n}; there may be more):")
         for i, d in enumerate(rep["decompositions"], 1):
             click.echo(f"  {i}. {d['describe']}")
         click.echo("structure matrix A, unit by unit (rows joints, columns inputs):")
@@ -70,8 +82,10 @@ def analyze_command(file, example, db, published_only, fmt):
         click.echo("jump-over: none")
     if "atlas" in rep:
         a = rep["atlas"]
+        listed = len(a["same_pattern"])
+        more = f" ({listed} of {a['same_pattern_total']} listed by --format json)" if listed < a["same_pattern_total"] else ""
         click.echo(f"atlas: {'in the atlas as ' + a['atlas_key'] if a['in_atlas'] else 'not in the atlas'}; "
-                   f"{len(a['same_pattern'])} atlas GRMs share its pattern {rep['pattern']}")
+                   f"{a['same_pattern_total']} atlas GRMs share its pattern {rep['pattern']}{more}")
 
 
 COMMANDS = [analyze_command]

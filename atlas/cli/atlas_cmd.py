@@ -1,24 +1,19 @@
 """Atlas commands: enumerate, counts, list, show, export, verify (all over atlas.store)."""
 from __future__ import annotations
 
-import csv
-import io
-import json
 import os
 import signal
 import sys
 import time
 
 import click
-import sympy
 
-from ..enumerate import JOINTED_CHOICES, Params, Stats, iter_parts, merge, parse_dof, tasks_for, unit_names
-from ..exprs import parse
 from ..model import GRMError
-from ..pattern import parse_pattern
-from ..store import atlas as A
-from ..store.db import describe_url, open_store
-from .common import emit_json
+from .common import MAX_LIMIT, bounded, emit_json
+from .output import Column, Schema, field, fields_option, format_option, n_of_m, write_records
+
+# The heavy modules (sympy, SQLAlchemy, the enumerator) are imported inside the commands that use
+# them, so that `grm-atlas counts` loads the store only (atlas.cli.main loads commands lazily).
 
 # ------------------------------------------------------------------ shared options
 
@@ -34,23 +29,32 @@ def quiet_option(f):
     return click.option("--quiet", "-q", is_flag=True, help="No progress bar on stderr.")(f)
 
 
+MAX_LINKS = 1000  # filters only: enumerate goes to 40
+
+
 def filter_options(f):
     opts = [
         click.option("--dof", "dof", default=None, metavar="N|N-M", help="Degrees of freedom."),
-        click.option("--links", type=click.IntRange(min=1), default=None, help="Exactly this many links."),
-        click.option("--max-links", type=click.IntRange(min=1), default=None, help="At most this many links."),
+        click.option("--links", type=bounded(1, MAX_LINKS), default=None, help="Exactly this many links."),
+        click.option("--max-links", type=bounded(1, MAX_LINKS), default=None, help="At most this many links."),
         click.option("--unit", default=None, metavar="NAME", help="Uses this unit in some decomposition (e.g. JU-3)."),
         click.option("--jointed/--disjointed", "jointed", default=None, help="Only jointed (or only disjointed) GRMs."),
         click.option("--jump-over/--no-jump-over", "jump_over", default=None, help="Only jump-over capable (or not)."),
         click.option("--pattern", default=None, metavar="P", help="Structure-matrix pattern, e.g. 'x x x / 0 * x / 0 x 0'."),
-        click.option("--limit", type=click.IntRange(min=1), default=None, help="At most this many GRMs."),
+        click.option("--limit", type=bounded(1, MAX_LIMIT), default=None,
+                     help="At most this many GRMs (the count line says N of M when it cuts)."),
     ]
     for o in reversed(opts):
         f = o(f)
     return f
 
 
-def make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit) -> A.Filters:
+def make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit):
+    """The store's Filters of the filter options (atlas.store.atlas.Filters)."""
+    from ..enumerate import parse_dof
+    from ..pattern import parse_pattern
+    from ..store import atlas as A
+
     # `is not None`: an empty value given on the command line is an error, not "no filter"
     dofs = parse_dof(dof) if dof is not None else None
     pat = parse_pattern(pattern) if pattern is not None else None
@@ -144,20 +148,24 @@ def _on_int(signum, frame):
 
 @click.command("enumerate")
 @click.option("--dof", "dof", required=True, metavar="N|N-M", help="Degrees of freedom (a number or a range).")
-@click.option("--max-links", type=click.IntRange(min=2, max=40), required=True, help="Largest number of links.")
+@click.option("--max-links", type=bounded(2, 40), required=True, help="Largest number of links.")
 @click.option("--units", "unit_set", type=click.Choice(["published", "extended", "derived", "derived-extended"]), default="published", show_default=True,
               help="Unit set: the published tables, with the extended units, or derived from the rules.")
-@click.option("--jointed", type=click.Choice(JOINTED_CHOICES), default="any", show_default=True,
+@click.option("--jointed", type=click.Choice(["any", "none", "only"]), default="any", show_default=True,  # enumerate.JOINTED_CHOICES
               help="Keep all GRMs, only disjointed (none) or only jointed ones.")
-@click.option("--jobs", "-j", type=click.IntRange(min=1, max=256), default=1, show_default=True, help="Worker processes.")
+@click.option("--jobs", "-j", type=bounded(1, 256), default=1, show_default=True, help="Worker processes.")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="Run the shards on a Dask scheduler (tcp://host:port).")
-@click.option("--shards", type=click.IntRange(min=1, max=100000), default=None, metavar="K",
+@click.option("--shards", type=bounded(1, 100000), default=None, metavar="K",
               help="Shard tasks per DOF (default: max(8, 4 x jobs)); the atlas does not depend on it.")
 @db_option
 @quiet_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards, db, quiet, fmt):
     """Enumerate every GRM up to --max-links links and store it in the atlas (new ones only)."""
+    from ..enumerate import Params, Stats, iter_parts, merge, parse_dof, tasks_for, unit_names
+    from ..store import atlas as A
+    from ..store.db import describe_url, open_store
+
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     store = open_store(db, create=True)
     run_id = A.start_run(store, "enumerate", params.to_json())
@@ -241,82 +249,73 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 
 # ------------------------------------------------------------------ counts
 
+COUNT_SUMS = ("total", "disjointed", "jointed", "jump_over")
+COUNTS = Schema([field(c) for c in ("dof", "links") + COUNT_SUMS])
+
 
 @click.command("counts")
 @db_option
-@click.option("--format", "fmt", type=click.Choice(["table", "json", "csv"]), default="table", show_default=True)
-def counts_command(db, fmt):
+@format_option()
+@fields_option(COUNTS)
+def counts_command(db, fmt, fields):
     """Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over)."""
+    from ..store import atlas as A
+    from ..store.db import open_store
+
     store = open_store(db)
     rows = A.counts(store)
-    if fmt == "json":
-        emit_json(rows)
-        return
-    cols = ["dof", "links", "total", "disjointed", "jointed", "jump_over"]
-    if fmt == "csv":
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([r[c] for c in cols])
-        click.echo(buf.getvalue(), nl=False)
-        return
-    click.echo(counts_table(rows))
+    cols = COUNTS.select(fields)
+    write_records(rows, cols, fmt, footer=counts_footer(rows, [c.name for c in cols]))
 
 
-def counts_table(rows) -> str:
-    head = ["dof", "links", "total", "disjointed", "jointed", "jump-over"]
-    cols = ["dof", "links", "total", "disjointed", "jointed", "jump_over"]
-    body = [[str(r[c]) for c in cols] for r in rows]
-    if rows:
-        body.append(["all", "", *(str(sum(r[c] for r in rows)) for c in cols[2:])])
-    w = [max(len(x) for x in col) for col in zip(head, *body)]
-    lines = ["  ".join(h.rjust(w[i]) for i, h in enumerate(head))]
-    lines += ["  ".join(x.rjust(w[i]) for i, x in enumerate(r)) for r in body]
-    return "\n".join(lines)
+def counts_footer(rows, names) -> list[str]:
+    """The table's last row: 'all' under dof (or links), the sums under the count columns."""
+    label = next((n for n in names if n in ("dof", "links")), None)
+    return ["all" if n == label else (str(sum(r[n] for r in rows)) if n in COUNT_SUMS else "") for n in names]
 
 
 # ------------------------------------------------------------------ list / export
 
 
-def _summary(rec) -> dict:
-    return {
-        "key": rec.key, "dof": rec.dof, "links": rec.links, "gear_pairs": rec.gear_pairs,
-        "jointed": rec.jointed, "jump_over": rec.jump_over_capable, "pattern": rec.pattern,
-        "units": rec.unit_names, "decompositions": [d["text"] for d in rec.decompositions],
-    }
+# list: one row per GRM; the record is an atlas.enumerate.GRMRecord
+LIST = Schema([
+    Column("key", lambda r: r.key),
+    Column("dof", lambda r: r.dof),
+    Column("links", lambda r: r.links),
+    Column("gear_pairs", lambda r: r.gear_pairs),
+    Column("jointed", lambda r: r.jointed),
+    Column("jump_over", lambda r: r.jump_over_capable),
+    Column("pattern", lambda r: r.pattern),
+    Column("units", lambda r: r.unit_names),
+    Column("decompositions", lambda r: [d["text"] for d in r.decompositions], join=" | "),
+    Column("structure_matrix", lambda r: r.structure_matrix),
+], default=["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"])
+
+
+def count_note(store, f, shown: int, noun: str = "GRMs") -> str:
+    """'N GRMs', or 'N of M GRMs' when --limit cut the list (M counted without the limit)."""
+    from ..store import atlas as A
+
+    if f.limit is None or shown < f.limit:
+        return n_of_m(shown, shown, noun)
+    return n_of_m(shown, A.count(store, f), noun)
 
 
 @click.command("list")
 @filter_options
 @db_option
-@click.option("--format", "fmt", type=click.Choice(["table", "json", "csv"]), default="table", show_default=True)
-def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, fmt):
+@format_option()
+@fields_option(LIST)
+def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, fmt, fields):
     """List GRMs of the atlas that pass the filters."""
+    from ..store import atlas as A
+    from ..store.db import open_store
+
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
+    cols = LIST.select(fields)
     store = open_store(db)
-    recs = [A.row_to_record(r) for r in A.query(store, f)]
-    if fmt == "json":
-        emit_json([_summary(r) for r in recs])
-        return
-    cols = ["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"]
-    if fmt == "csv":
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(cols)
-        for r in recs:
-            s = _summary(r)
-            w.writerow([s["key"], s["dof"], s["links"], s["gear_pairs"], int(s["jointed"]), int(s["jump_over"]), s["pattern"], " ".join(s["units"])])
-        click.echo(buf.getvalue(), nl=False)
-        return
-    rows = [["key", "dof", "links", "kind", "jump-over", "pattern", "units"]]
-    for r in recs:
-        rows.append([r.key, str(r.dof), str(r.links), "jointed" if r.jointed else "disjointed",
-                     "yes" if r.jump_over_capable else "-", r.pattern, " ".join(r.unit_names)])
-    w = [max(len(x[i]) for x in rows) for i in range(len(rows[0]))]
-    for row in rows:
-        click.echo("  ".join(x.ljust(w[i]) for i, x in enumerate(row)).rstrip())
-    click.echo(f"{len(recs)} GRMs", err=True)
+    n = write_records((A.row_to_record(r) for r in A.query(store, f)), cols, fmt)
+    click.echo(count_note(store, f, n), err=True)
 
 
 def export_object(rec) -> dict:
@@ -335,36 +334,32 @@ def export_object(rec) -> dict:
     }
 
 
+# export: every field of export_object; table/csv/tsv show decompositions and jump-over conditions
+# as text joined by ' | ' (the JSON formats keep the whole objects)
+EXPORT = Schema([
+    field("key"), field("dof"), field("links"), field("jointed"), field("jump_over_capable"), field("pattern"),
+    field("units"), field("graph"), field("structure_matrix"),
+    field("decompositions", flat=lambda ds: " | ".join(d["text"] for d in ds)),
+    field("jump_over", flat=lambda js: " | ".join(j["condition"] for j in js)),
+], sort_keys=True)
+
+
 @click.command("export")
 @filter_options
 @db_option
-@click.option("--format", "fmt", type=click.Choice(["json", "jsonl", "csv"]), default="json", show_default=True)
-def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, fmt):
+@format_option(default="json")
+@fields_option(EXPORT)
+def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, fmt, fields):
     """Export GRMs (graph in canonical numbering, structure matrix, decompositions, jump-over)."""
+    from ..store import atlas as A
+    from ..store.db import open_store
+
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
+    cols = EXPORT.select(fields)
     store = open_store(db)
-    out = sys.stdout
-    if fmt == "csv":
-        w = csv.writer(out, lineterminator="\n")
-        w.writerow(["key", "dof", "links", "jointed", "jump_over", "pattern", "units", "graph", "structure_matrix", "decompositions", "jump_over_conditions"])
-    first = True
-    if fmt == "json":
-        out.write("[")
-    for row in A.query(store, f):
-        obj = export_object(A.row_to_record(row))
-        if fmt == "json":
-            out.write(("\n" if first else ",\n") + json.dumps(obj, sort_keys=True, ensure_ascii=False))
-        elif fmt == "jsonl":
-            out.write(json.dumps(obj, sort_keys=True, ensure_ascii=False) + "\n")
-        else:
-            w.writerow([obj["key"], obj["dof"], obj["links"], int(obj["jointed"]), int(obj["jump_over_capable"]), obj["pattern"],
-                        " ".join(obj["units"]), json.dumps(obj["graph"], sort_keys=True), json.dumps(obj["structure_matrix"]),
-                        " | ".join(d["text"] for d in obj["decompositions"]),
-                        " | ".join(j["condition"] for j in obj["jump_over"])])
-        first = False
-    if fmt == "json":
-        out.write("\n]\n" if not first else "]\n")
-    out.flush()
+    n = write_records((export_object(A.row_to_record(r)) for r in A.query(store, f)), cols, fmt)
+    if f.limit is not None and n == f.limit:  # silent otherwise: the output is the data
+        click.echo(f"exported {count_note(store, f, n)}", err=True)
 
 
 # ------------------------------------------------------------------ show
@@ -376,6 +371,9 @@ def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def show_command(key, db, fmt):
     """One GRM by key (a unique prefix is enough): graph, decompositions, A (and LaTeX), jump-over."""
+    from ..store import atlas as A
+    from ..store.db import open_store
+
     store = open_store(db)
     rec = A.by_prefix(store, key)
     if fmt == "json":
@@ -411,13 +409,16 @@ def show_command(key, db, fmt):
 
 
 def latex_matrix(rows) -> str:
+    import sympy
+
+    from ..exprs import parse
+
     M = sympy.Matrix([[parse(x) for x in r] for r in rows])
     names = {}
     for s in M.free_symbols:
         _, k, j = s.name.split("_", 2)
         names[s] = f"e_{{{k},{j}}}"
     return sympy.latex(M, symbol_names=names)
-
 
 # ------------------------------------------------------------------ verify
 
@@ -429,6 +430,9 @@ def latex_matrix(rows) -> str:
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, quiet, fmt):
     """Re-solve every stored GRM with Tsai's method and compare; exit 1 on any mismatch."""
+    from ..store import atlas as A
+    from ..store.db import open_store
+
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_store(db)
     problems, n = [], 0

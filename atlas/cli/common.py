@@ -9,6 +9,27 @@ import click
 from ..model import GRM, GRMError
 
 
+class Bounded(click.IntRange):
+    """click.IntRange that reads at most 12 characters: int() of a 5000-digit argument fails with
+    a traceback (or runs long), and click would echo all of it in its message."""
+
+    MAX_CHARS = 12
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and len(value.strip()) > self.MAX_CHARS:
+            self.fail(f"{value.strip()[:self.MAX_CHARS]!r}... ({len(value.strip())} characters) is not an integer "
+                      f"in the range {self._describe_range()}", param, ctx)
+        return super().convert(value, param, ctx)
+
+
+# the largest --limit: beyond it there is nothing to cut
+MAX_LIMIT = 10**9
+
+
+def bounded(lo: int, hi: int) -> Bounded:
+    return Bounded(min=lo, max=hi)
+
+
 def format_option(choices=("text", "json"), default=None):
     return click.option(
         "--format", "fmt", type=click.Choice(list(choices)), default=default or choices[0], show_default=True,

@@ -5,31 +5,45 @@ from __future__ import annotations
 import os
 
 import click
-import sympy
 
-from ..canonical import analyse
-from ..design import design
-from ..exprs import parse, ratio_name
-from ..jumpover import condition_holds, evaluate, find_jump_overs, torques
-from ..kinematics import check_solvable, tsai_matrix
+from ..exprs import NUMBER_HELP, shown
 from ..model import GRMError
-from ..pattern import parse_pattern
-from ..store import atlas as A
-from ..store.db import open_store
-from .atlas_cmd import db_option
-from .common import emit_json, read_grm
+from .atlas_cmd import MAX_LINKS, db_option
+from .common import MAX_LIMIT, bounded, emit_json, read_grm
+from .output import Schema, field, fields_option, format_option, n_of_m, write_records
+
+DECOMPOSITIONS_SHOWN = 3  # per match, in the text format
+
+# one row per match, from design.Match.to_json()
+DESIGN = Schema([
+    field("key"), field("dof"), field("links"), field("jointed"), field("columns"),
+    field("conditions", join="; "), field("side_conditions", join="; "),
+    field("decompositions", join=" | "), field("jump_over"),
+], default=["key", "dof", "links", "jointed", "columns", "conditions", "side_conditions"])
 
 
 @click.command("design")
 @click.option("--pattern", required=True, metavar="P", help="Target pattern, e.g. 'x x x / 0 0 x / 0 x 0'.")
-@click.option("--max-links", type=click.IntRange(min=2), default=None, help="Largest GRM to consider.")
-@click.option("--dof", type=click.IntRange(min=1), default=None, help="DOF (must equal the pattern's rows).")
-@click.option("--limit", type=click.IntRange(min=1), default=None, help="At most this many GRMs.")
+@click.option("--max-links", type=bounded(2, MAX_LINKS), default=None, help="Largest GRM to consider.")
+@click.option("--dof", type=bounded(1, 12), default=None, help="DOF (must equal the pattern's rows).")
+@click.option("--limit", type=bounded(1, MAX_LIMIT), default=None, help="At most this many GRMs (the count line says N of M).")
 @db_option
-@click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
-def design_command(pattern, max_links, dof, limit, db, fmt):
-    """GRMs of the atlas that can realise the pattern, with the gear-ratio conditions to impose."""
+@format_option(default="text", extra=("text",))
+@fields_option(DESIGN)
+def design_command(pattern, max_links, dof, limit, db, fmt, fields):
+    """GRMs of the atlas that can realise the pattern, with the gear-ratio conditions to impose.
+
+    --format text (the default) prints each match with its conditions and decompositions; the
+    record formats print one row per match (the count line goes to stderr)."""
+    from ..design import design
+    from ..pattern import parse_pattern
+    from ..store import atlas as A
+    from ..store.db import open_store
+
     pat = parse_pattern(pattern, dof)
+    cols = DESIGN.select(fields) if fmt != "text" else None
+    if fmt == "text" and fields is not None:
+        raise click.UsageError("--fields chooses the columns of a record format: add --format table, json, jsonl, csv or tsv")
     store = open_store(db)
     have = A.max_links_by_dof(store).get(pat.dof)
     note = None
@@ -42,25 +56,37 @@ def design_command(pattern, max_links, dof, limit, db, fmt):
     f = A.Filters(dof=(pat.dof,), max_links=max_links, pattern=None)
     recs = (A.row_to_record(r) for r in A.query(store, f))
     matches = design(recs, pat)
+    total = len(matches)
     if limit:
         matches = matches[:limit]
     if note:
         click.echo(f"grm-atlas: note: {note}", err=True)
-    if fmt == "json":
-        emit_json({"pattern": str(pat), "complete_up_to_links": have, "note": note, "matches": [m.to_json() for m in matches]})
+    summary = f"{n_of_m(len(matches), total, 'GRMs')} realise {pat}" + (f" (atlas complete up to {have} links)" if have else "")
+    if fmt != "text":
+        write_records((m.to_json() for m in matches), cols, fmt)
+        click.echo(summary, err=True)
         return
-    click.echo(f"{len(matches)} GRMs realise {pat}" + (f" (atlas complete up to {have} links)" if have else ""))
+    click.echo(summary)
     for m in matches:
         d = m.to_json()
         click.echo(f"{d['key']}  {d['links']} links  {'jointed' if d['jointed'] else 'disjointed'}  columns (inputs): {d['columns']}")
         for c in m.conditions:
             click.echo(f"    impose {c.condition}" + (f"   with {'; '.join(c.side_conditions)}" if c.side_conditions else ""))
-        for t in d["decompositions"][:3]:
+        for t in d["decompositions"][:DECOMPOSITIONS_SHOWN]:
             click.echo(f"    {t}")
+        if len(d["decompositions"]) > DECOMPOSITIONS_SHOWN:
+            click.echo(f"    ({DECOMPOSITIONS_SHOWN} of {len(d['decompositions'])} decompositions shown; "
+                       f"--format json --fields key,decompositions lists them all)")
 
 
 def _resolve(arg: str, db):
     """A GRM file (or '-') or an atlas key prefix -> (symbolic A, inputs, known ratio names, label)."""
+    import sympy
+
+    from ..canonical import analyse
+    from ..exprs import parse, ratio_name
+    from ..kinematics import check_solvable, tsai_matrix
+
     if arg == "-" or os.path.exists(arg):
         grm = read_grm(arg)
         st = analyse(grm)
@@ -69,6 +95,9 @@ def _resolve(arg: str, db):
         return M, list(grm.inputs), {ratio_name(j, k) for j, k in grm.gear_pairs}, arg
     if arg.endswith(".json"):
         raise GRMError(f"no such file: {arg}")
+    from ..store import atlas as A
+    from ..store.db import open_store
+
     store = open_store(db)
     rec = A.by_prefix(store, arg)
     M = sympy.Matrix([[parse(x) for x in row] for row in rec.structure_matrix])
@@ -79,10 +108,10 @@ def _ratio_pairs(items) -> dict:
     out = {}
     for it in items:
         if "=" not in it:
-            raise GRMError(f"--ratio {it!r}: write NAME=VALUE, e.g. e_8_7=3/2")
+            raise GRMError(f"--ratio {shown(it)}: write NAME=VALUE, e.g. e_8_7=3/2")
         name, val = (x.strip() for x in it.split("=", 1))
         if name in out:
-            raise GRMError(f"--ratio {name} is given twice")
+            raise GRMError(f"--ratio {shown(name)} is given twice")
         out[name] = val
     return out
 
@@ -93,24 +122,28 @@ def _fr(x) -> str:
 
 @click.command("evaluate")
 @click.argument("target", metavar="KEY|FILE")
-@click.option("--ratio", "ratios", multiple=True, metavar="e_K_J=VALUE", help="A gear ratio (exact: 3/2, -2, 0.5); repeat for each.")
-@click.option("--torque", default=None, metavar="XI1,XI2,...", help="Actuator torques, in column order: prints tau = A xi.")
+@click.option("--ratio", "ratios", multiple=True, metavar="e_K_J=VALUE", help=f"A gear ratio ({NUMBER_HELP}); repeat for each.")
+@click.option("--torque", default=None, metavar="XI1,XI2,...", help="Actuator torques, in column order (numbers as for --ratio): prints tau = A xi.")
 @db_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def evaluate_command(target, ratios, torque, db, fmt):
     """Numeric A for given gear ratios, tau = A xi, and whether each jump-over condition holds."""
+    from ..exprs import parse_number
+    from ..jumpover import condition_holds, evaluate, find_jump_overs, torques
+
     M, inputs, known, label = _resolve(target, db)
     given = _ratio_pairs(ratios)
     unknown = sorted(k for k in given if k not in known)
     if unknown:
         raise GRMError(f"unknown gear ratio{'s' if len(unknown) > 1 else ''} for {label}: {', '.join(unknown)} (it has {', '.join(sorted(known))})")
-    num = evaluate(M, given, known=known)
+    given = {k: parse_number(v, f"--ratio {k}") for k, v in given.items()}
+    num = evaluate(M, given, known=known, inputs=inputs)
     tau = None
     if torque is not None:
-        parts = [t.strip() for t in torque.split(",")]
+        parts = torque.split(",")
         if len(parts) != len(inputs):
             raise GRMError(f"--torque needs {len(inputs)} values (one per input {inputs}), got {len(parts)}")
-        tau = torques(num, parts)
+        tau = torques(num, [parse_number(t, f"--torque of input {i}") for t, i in zip(parts, inputs)])
     jos = find_jump_overs(M, inputs)
     holds = []
     for j in jos:

@@ -1,14 +1,82 @@
-"""The command group, with one error path: every invalid input is one line on stderr, exit 2."""
+"""The command group, with one error path: every invalid input is one line on stderr, exit 2.
+
+Commands load lazily: ``grm-atlas --help`` imports click and this module only (no sympy, networkx,
+pynauty, matplotlib or SQLAlchemy), and ``grm-atlas counts`` imports the module of ``counts``
+only. LAZY maps a command name to "module:attribute" and its short help, which ``--help`` lists
+without importing the module (tests/test_cli_grammar.py checks the short help against the
+command's own).
+"""
 from __future__ import annotations
 
+import importlib
 import sys
 
 import click
 
 from ..model import GRMError
 
+# name -> ("module:attribute", the first paragraph of the command's help; --help shortens it as click does)
+LAZY: dict[str, tuple[str, str]] = {
+    "analyze": ("atlas.cli.analyze_cmd:analyze_command",
+                "Analyse the GRM in FILE (JSON; '-' reads stdin): validation, canonical form, key, "
+                "decomposition into units, structure matrix unit by unit and by Tsai's method, torques, jump-over."),
+    "counts": ("atlas.cli.atlas_cmd:counts_command",
+               "Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over)."),
+    "design": ("atlas.cli.design_cmd:design_command",
+               "GRMs of the atlas that can realise the pattern, with the gear-ratio conditions to impose."),
+    "draw": ("atlas.cli.draw_cmd:draw_command",
+             "Draw the GRM stored under KEY, or given in FILE (JSON; '-' reads stdin), in the paper's style."),
+    "enumerate": ("atlas.cli.atlas_cmd:enumerate_command",
+                  "Enumerate every GRM up to --max-links links and store it in the atlas (new ones only)."),
+    "evaluate": ("atlas.cli.design_cmd:evaluate_command",
+                 "Numeric A for given gear ratios, tau = A xi, and whether each jump-over condition holds."),
+    "export": ("atlas.cli.atlas_cmd:export_command",
+               "Export GRMs (graph in canonical numbering, structure matrix, decompositions, jump-over)."),
+    "list": ("atlas.cli.atlas_cmd:list_command", "List GRMs of the atlas that pass the filters."),
+    "report": ("atlas.cli.report_cmd:report_command",
+               "Write a self-contained HTML atlas (counts, one card per GRM, filters and search)."),
+    "show": ("atlas.cli.atlas_cmd:show_command",
+             "One GRM by key (a unique prefix is enough): graph, decompositions, A (and LaTeX), jump-over."),
+    "units": ("atlas.cli.units_cmd:units_command",
+              "List the units: links, forward gain (matrix for JUs) and provenance."),
+    "verify": ("atlas.cli.atlas_cmd:verify_command",
+               "Re-solve every stored GRM with Tsai's method and compare; exit 1 on any mismatch."),
+}
+
+
+def load(name: str) -> click.Command:
+    """The command object of a LAZY entry (imports its module)."""
+    module, attr = LAZY[name][0].split(":")
+    return getattr(importlib.import_module(module), attr)
+
 
 class AtlasGroup(click.Group):
+    def list_commands(self, ctx):
+        return sorted(set(self.commands) | set(LAZY))
+
+    def get_command(self, ctx, name):
+        cmd = self.commands.get(name)
+        if cmd is None and name in LAZY:
+            cmd = load(name)
+            self.add_command(cmd, name)
+        return cmd
+
+    def format_commands(self, ctx, formatter):
+        """The command list of --help, from LAZY's short help for commands not loaded yet."""
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max(map(len, names), default=0)  # as click.Group.format_commands
+        rows = []
+        for name in names:
+            cmd = self.commands.get(name)
+            if cmd is None:
+                # a stand-in command shortens the text exactly as click shortens a command's help
+                rows.append((name, click.Command(name, help=LAZY[name][1]).get_short_help_str(limit)))
+            elif not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
@@ -39,12 +107,12 @@ def main():  # console-script entry point
 
 
 def register(module_names):
-    import importlib
-
+    """Add every command in the COMMANDS list of atlas.cli.<name> at import time (eagerly; an
+    entry in LAZY is the way that keeps --help fast)."""
     for nm in module_names:
         mod = importlib.import_module(f"atlas.cli.{nm}")
         for obj in getattr(mod, "COMMANDS", ()):
             cli.add_command(obj)
 
 
-register(["units_cmd", "analyze_cmd", "atlas_cmd", "design_cmd", "draw_cmd", "report_cmd"])
+register([])

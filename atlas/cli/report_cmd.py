@@ -8,7 +8,7 @@ import click
 from ..report import write_report
 from ..store import atlas as A
 from ..store.db import open_store
-from .atlas_cmd import db_option, filter_options, make_filters, progress_bar, quiet_option
+from .atlas_cmd import count_note, db_option, filter_options, make_filters, progress_bar, quiet_option
 
 
 @click.command("report")
@@ -30,7 +30,7 @@ def report_command(out, dof, links, max_links, unit, jointed, jump_over, pattern
         raise GRMError(f"cannot create --out folder {out}: {exc.strerror}") from None
     with progress_bar(len(recs), quiet, "drawing") as bar:
         n = write_report(Path(out), recs, counts, progress=bar.update)
-    click.echo(f"wrote {n} GRMs to {Path(out) / 'index.html'}")
+    click.echo(f"wrote {count_note(store, f, n)} to {Path(out) / 'index.html'}")
 
 
 COMMANDS = [report_command]

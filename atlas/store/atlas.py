@@ -9,18 +9,22 @@ from datetime import datetime, timezone
 from fractions import Fraction
 from typing import Iterable, Iterator
 
-import sympy
 from sqlalchemy import Integer, func, select
 from sqlalchemy.orm import selectinload
 
-from .. import units as catalogue
-from ..canonical import analyse, canonicalize
-from ..enumerate import GRMRecord
-from ..exprs import parse, ratio_name, sample_value
-from ..kinematics import tsai_numeric
+from ..lazy import lazy_attr, lazy_module
 from ..model import GRM, GRMError
 from .db import Store, dumps, versions
 from .models import DecompositionRow, EntryRow, GRMRow, GRMUnitRow, JumpOverRow, Run, UnitRow
+
+# imported at first use: `grm-atlas counts` needs none of these (the store and SQLAlchemy only)
+sympy = lazy_module("sympy")
+catalogue = lazy_module("atlas.units")
+analyse, canonicalize = lazy_attr("atlas.canonical", "analyse"), lazy_attr("atlas.canonical", "canonicalize")
+GRMRecord = lazy_attr("atlas.enumerate", "GRMRecord")
+parse, ratio_name = lazy_attr("atlas.exprs", "parse"), lazy_attr("atlas.exprs", "ratio_name")
+sample_value = lazy_attr("atlas.exprs", "sample_value")
+tsai_numeric = lazy_attr("atlas.kinematics", "tsai_numeric")
 
 BATCH = 500
 
@@ -188,6 +192,29 @@ def query(store: Store, f: Filters, session=None) -> Iterator[GRMRow]:
     stmt = select(GRMRow).options(
         selectinload(GRMRow.entries), selectinload(GRMRow.decompositions), selectinload(GRMRow.jump_overs), selectinload(GRMRow.units)
     )
+    stmt = _where(stmt, f).order_by(GRMRow.dof, GRMRow.links, GRMRow.key)
+    if f.limit is not None and f.pattern is None:
+        stmt = stmt.limit(f.limit)  # the pattern is matched in Python, so only then is the cut in SQL
+    n = 0
+    with store.session() as s:
+        for row in s.scalars(stmt).yield_per(500) if f.pattern is None and f.limit is None else s.scalars(stmt):
+            if f.pattern is not None and not f.pattern.matches_rows(_pattern_rows(row)):
+                continue
+            yield row
+            n += 1
+            if f.limit is not None and n >= f.limit:
+                return
+
+
+def count(store: Store, f: Filters) -> int:
+    """How many GRMs pass the filters, ignoring f.limit (the M of 'N of M')."""
+    with store.session() as s:
+        if f.pattern is None:
+            return s.scalar(_where(select(func.count()).select_from(GRMRow), f))
+        return sum(f.pattern.matches_rows(_pattern_rows(p)) for p in s.scalars(_where(select(GRMRow.pattern), f)))
+
+
+def _where(stmt, f: Filters):
     if f.dof:
         stmt = stmt.where(GRMRow.dof.in_(f.dof))
     if f.links is not None:
@@ -202,22 +229,12 @@ def query(store: Store, f: Filters, session=None) -> Iterator[GRMRow]:
         stmt = stmt.where(GRMRow.jump_over == f.jump_over)
     if f.pattern is not None:
         stmt = stmt.where(GRMRow.dof == f.pattern.dof)
-    stmt = stmt.order_by(GRMRow.dof, GRMRow.links, GRMRow.key)
-    if f.limit is not None and f.pattern is None:
-        stmt = stmt.limit(f.limit)  # the pattern is matched in Python, so only then is the cut in SQL
-    n = 0
-    with store.session() as s:
-        for row in s.scalars(stmt).yield_per(500) if f.pattern is None and f.limit is None else s.scalars(stmt):
-            if f.pattern is not None and not f.pattern.matches_rows(_pattern_rows(row)):
-                continue
-            yield row
-            n += 1
-            if f.limit is not None and n >= f.limit:
-                return
+    return stmt
 
 
-def _pattern_rows(row: GRMRow) -> list[list[str]]:
-    return [r.split() for r in row.pattern.split(" / ")]
+def _pattern_rows(row) -> list[list[str]]:
+    """The pattern of a GRMRow, or a stored pattern text, as rows of '0'/'x'."""
+    return [r.split() for r in (row if isinstance(row, str) else row.pattern).split(" / ")]
 
 
 def counts(store: Store) -> list[dict]:
@@ -254,7 +271,8 @@ def by_prefix(store: Store, prefix: str) -> GRMRecord:
             raise GRMError(f"no GRM in the atlas has a key starting with '{prefix}'")
         if len(rows) > 1:
             shown = ", ".join(r.key for r in rows[:5])
-            raise GRMError(f"key prefix '{prefix}' is ambiguous: {shown}{', ...' if len(rows) > 5 else ''}")
+            n = s.scalar(select(func.count()).select_from(GRMRow).where(GRMRow.key.like(prefix + "%")))
+            raise GRMError(f"key prefix '{prefix}' is ambiguous: {n} GRMs match ({min(n, 5)} of {n} shown): {shown}")
         return row_to_record(rows[0])
 
 
@@ -288,6 +306,8 @@ def max_links_by_dof(store: Store) -> dict[int, int]:
 
 def verify_record(rec: GRMRecord, seeds=(11, 12)) -> list[str]:
     """Problems found re-deriving a stored record: key, Tsai at random exact points, pattern."""
+    from ..jumpover import entry_name
+
     problems = []
     try:
         g = GRM.from_json(rec.graph)
@@ -314,6 +334,6 @@ def verify_record(rec: GRMRecord, seeds=(11, 12)) -> list[str]:
             for c in range(rec.dof):
                 val = A[r][c].xreplace(subs)
                 if Fraction(int(sympy.numer(val)), int(sympy.denom(val))) != T[r][c]:
-                    problems.append(f"{rec.key}: entry ({r + 1}, {c + 1}) differs from Tsai's solution")
+                    problems.append(f"{rec.key}: the entry of {entry_name(r, c, g.inputs)} differs from Tsai's solution")
                     return problems
     return problems

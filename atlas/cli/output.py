@@ -1,0 +1,168 @@
+"""The one output grammar of the commands that print records (sqlite-utils is the model):
+
+``--format table|json|jsonl|csv|tsv`` and ``--fields a,b,c``. Every format has the same columns,
+in the order of ``--fields`` (default: the command's default columns). Booleans are true/false in
+every format; in table, csv and tsv a list is joined (each column says with what) and any other
+nested value is compact JSON; json and jsonl keep the JSON values. json is one array with one
+record per line, jsonl one record per line, keys in column order (``export`` sorts them: its
+byte-identical format). Only click, csv and json are imported here: this module loads with ``--help``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Sequence
+
+import click
+
+from ..model import GRMError
+
+FORMATS = ("table", "json", "jsonl", "csv", "tsv")
+
+
+@dataclass(frozen=True)
+class Column:
+    name: str
+    get: Callable[[Any], Any]  # record -> its JSON value in this column
+    join: str = " "  # how table/csv/tsv join a list of scalars
+    flat: Callable[[Any], str] | None = None  # value -> text for table/csv/tsv, when the rules below do not fit
+
+    def text(self, value) -> str:
+        if self.flat is not None:
+            return self.flat(value)
+        if isinstance(value, list) and all(_scalar(x) for x in value):
+            return self.join.join(scalar_text(x) for x in value)
+        return scalar_text(value) if _scalar(value) else json.dumps(value, sort_keys=True, ensure_ascii=False)
+
+
+def _scalar(v) -> bool:
+    return v is None or isinstance(v, (bool, int, float, str))
+
+
+def scalar_text(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):  # before int: bool is an int
+        return "true" if v else "false"
+    return str(v)
+
+
+def field(name: str, join: str = " ", flat=None, key: str | None = None) -> Column:
+    """A column read from a dict record's ``key`` (default: ``name``)."""
+    k = key or name
+    return Column(name, lambda rec: rec[k], join, flat)
+
+
+class Schema:
+    """The columns a command can print, and the ones it prints by default."""
+
+    def __init__(self, columns: Sequence[Column], default: Sequence[str] | None = None, sort_keys: bool = False):
+        self.columns = {c.name: c for c in columns}
+        self.sort_keys = sort_keys  # json/jsonl keys sorted instead of in column order
+        self.default = list(default) if default is not None else [c.name for c in columns]
+        assert all(d in self.columns for d in self.default), self.default
+
+    def select(self, fields: str | None) -> "Selection":
+        """The columns of ``--fields a,b,c`` (None: the default ones); GRMError names an unknown field."""
+        return Selection(self._names(fields), self.sort_keys)
+
+    def _names(self, fields):
+        if fields is None:
+            return [self.columns[n] for n in self.default]
+        names = [x.strip() for x in fields.split(",")]
+        if not fields.strip() or any(not n for n in names):
+            raise GRMError(f"--fields {fields!r}: write column names separated by commas (valid: {self.valid()})")
+        unknown = [n for n in names if n not in self.columns]
+        if unknown:
+            plural = "s" if len(unknown) > 1 else ""
+            raise GRMError(f"--fields: unknown field{plural} {', '.join(unknown)} (valid: {self.valid()})")
+        seen = set()
+        return [self.columns[n] for n in names if not (n in seen or seen.add(n))]
+
+    def valid(self) -> str:
+        return ", ".join(self.columns)
+
+    def help(self) -> str:
+        extra = [n for n in self.columns if n not in self.default]
+        return (f"Columns to print, comma-separated (default: {','.join(self.default)}"
+                + (f"; also: {','.join(extra)}" if extra else "") + ").")
+
+
+class Selection(list):
+    """The columns to write (a list of Column) and how json orders their keys."""
+
+    def __init__(self, columns, sort_keys: bool = False):
+        super().__init__(columns)
+        self.sort_keys = sort_keys
+
+
+def format_option(default: str = "table", extra: Sequence[str] = ()):
+    """``--format``: the record formats, after any of the command's own (``extra``, e.g. 'text')."""
+    choices = list(extra) + list(FORMATS)
+    return click.option(
+        "--format", "fmt", type=click.Choice(choices), default=default, show_default=True,
+        help="Output format: " + "|".join(choices) + " (the same columns in every record format; json for scripts).",
+    )
+
+
+def fields_option(schema: Schema):
+    return click.option("--fields", "fields", default=None, metavar="A,B,...", help=schema.help())
+
+
+def write_records(records: Iterable, columns: Sequence[Column], fmt: str, out=None,
+                  footer: Sequence[str] | None = None) -> int:
+    """Write the records in ``fmt``; returns how many. json, jsonl, csv and tsv stream (one record
+    in memory); table reads them all to size its columns. ``footer``: a last table row (a total)."""
+    out = out or sys.stdout
+    n = 0
+    if fmt in ("json", "jsonl"):
+        first = True
+        if fmt == "json":
+            out.write("[")
+        for rec in records:
+            obj = {c.name: c.get(rec) for c in columns}
+            line = json.dumps(obj, sort_keys=getattr(columns, "sort_keys", False), ensure_ascii=False)
+            if fmt == "json":
+                out.write(("\n" if first else ",\n") + line)
+            else:
+                out.write(line + "\n")
+            first = False
+            n += 1
+        if fmt == "json":
+            out.write("]\n" if first else "\n]\n")
+    elif fmt in ("csv", "tsv"):
+        w = csv.writer(out, lineterminator="\n", delimiter="," if fmt == "csv" else "\t")
+        w.writerow([c.name for c in columns])
+        for rec in records:
+            w.writerow([c.text(c.get(rec)) for c in columns])
+            n += 1
+    elif fmt == "table":
+        rows, numeric = [], [True] * len(columns)
+        for rec in records:
+            vals = [c.get(rec) for c in columns]
+            for i, v in enumerate(vals):
+                numeric[i] = numeric[i] and isinstance(v, int) and not isinstance(v, bool)
+            rows.append([c.text(v) for c, v in zip(columns, vals)])
+        n = len(rows)
+        out.write(table_text([c.name for c in columns], rows + ([list(footer)] if footer and rows else []), numeric))
+    else:  # pragma: no cover - click.Choice keeps other values out
+        raise GRMError(f"--format {fmt}: not a record format ({'|'.join(FORMATS)})")
+    out.flush()
+    return n
+
+
+def table_text(head: Sequence[str], rows: Sequence[Sequence[str]], numeric: Sequence[bool]) -> str:
+    """A plain-text table: header, a rule of dashes, rows; numbers right-aligned."""
+    w = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(head)]
+
+    def line(cells):
+        return "  ".join(x.rjust(w[i]) if numeric[i] else x.ljust(w[i]) for i, x in enumerate(cells)).rstrip() + "\n"
+
+    return line(head) + line(["-" * x for x in w]) + "".join(line(r) for r in rows)
+
+
+def n_of_m(shown: int, total: int, noun: str) -> str:
+    """'5 of 144 GRMs' when a limit cut the list, else '144 GRMs'."""
+    return f"{shown} of {total} {noun}" if shown < total else f"{total} {noun}"
