@@ -86,8 +86,8 @@ class Schema:
 
     def help(self) -> str:
         extra = [n for n in self.columns if n not in self.default]
-        return (f"Columns to print, comma-separated (default: {','.join(self.default)}"
-                + (f"; also: {','.join(extra)}" if extra else "") + ").")
+        return (f"Columns to print, comma-separated (default: {', '.join(self.default)}"
+                + (f"; also: {', '.join(extra)}" if extra else "") + ").")
 
 
 class Selection(list):
@@ -103,7 +103,7 @@ def format_option(default: str = "table", extra: Sequence[str] = ()):
     choices = list(extra) + list(FORMATS)
     return click.option(
         "--format", "fmt", type=click.Choice(choices), default=default, show_default=True,
-        help="Output format: " + "|".join(choices) + " (the same columns in every record format; json for scripts).",
+        help="Output format: the record formats have the same columns; json for scripts.",
     )
 
 
