@@ -277,7 +277,7 @@ def test_db_option_exactly_where_the_readme_says():
         if ln.startswith("| `grm-atlas "):
             cells = [c.strip() for c in ln.strip("|").split(" | ")]
             marked[cells[0].split()[1].rstrip("`")] = cells[1] != "no"
-    assert set(marked) == set(MAIN.LAZY)
+    assert set(marked) == set(MAIN.cli.list_commands(None))  # every command has a row
     for name, has in marked.items():
         assert ("--db" in ok(name, "--help").stdout) == has, name
 
