@@ -135,7 +135,8 @@ def evaluate_command(target, ratios, torque, db, fmt):
     given = _ratio_pairs(ratios)
     unknown = sorted(k for k in given if k not in known)
     if unknown:
-        raise GRMError(f"unknown gear ratio{'s' if len(unknown) > 1 else ''} for {label}: {', '.join(unknown)} (it has {', '.join(sorted(known))})")
+        names = ", ".join(u if len(u) <= 24 else shown(u) for u in unknown)
+        raise GRMError(f"unknown gear ratio{'s' if len(unknown) > 1 else ''} for {label}: {names} (it has {', '.join(sorted(known))})")
     given = {k: parse_number(v, f"--ratio {k}") for k, v in given.items()}
     num = evaluate(M, given, known=known, inputs=inputs)
     tau = None
