@@ -5,6 +5,7 @@ lazily (--help imports neither sympy nor networkx nor SQLAlchemy)."""
 from __future__ import annotations
 
 import csv
+import importlib
 import io
 import json
 import subprocess
@@ -14,12 +15,11 @@ from pathlib import Path
 import click
 import pytest
 
-from atlas.cli import main as _main_function  # noqa: F401  (the package exports the entry point)
 
 from atlas_helpers import assert_one_line_error, built_db, copy_db, export_json, invoke, ok, sql
 
 ROOT = Path(__file__).resolve().parent.parent
-MAIN = sys.modules["atlas.cli.main"]
+MAIN = importlib.import_module("atlas.cli.main")  # the module (atlas.cli.main is also the entry function)
 FIG = ROOT / "atlas" / "data" / "examples"
 PATTERN = "x x x / 0 0 x / 0 x 0"  # fig1's and fig3's pattern
 FORMATS = ("table", "json", "jsonl", "csv", "tsv")
