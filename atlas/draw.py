@@ -405,16 +405,18 @@ class _Search:
                 self.pos[:] = saved
 
 
-def layout(grm: GRM) -> dict[int, tuple[float, float]]:
+def layout(grm: GRM, quick: bool = False) -> dict[int, tuple[float, float]]:
     """Coordinates of every link: primary link i at (2i, 0), secondary links on integer slots.
 
     Three deterministic starts (greedy by placed neighbours, greedy by thin-tree depth, stress
     majorisation snapped to the grid) each descend to a local optimum; the cheapest (first on a
-    tie) is then improved by the iterated local search."""
+    tie) is then improved by the iterated local search. ``quick=True`` (the HTML report's
+    thousands of drawings) keeps only the first start and its descent: ~8x faster, as
+    deterministic, sometimes with a crossing or a label clash the full search would remove."""
     if grm.n_links > MAX_DRAW_LINKS:
         raise GRMError(f"{grm.n_links} links: more than the {MAX_DRAW_LINKS} this tool draws")
     pb = _Problem(grm)
-    big = pb.n_links_secondary > BIG
+    big = pb.n_links_secondary > BIG or quick
     best = None
     for start in ("neighbours",) if big else ("neighbours", "depth", "stress"):
         s = _Search(pb)
@@ -430,7 +432,7 @@ def layout(grm: GRM) -> dict[int, tuple[float, float]]:
         s.descend()
         if best is None or s.cost() < best.cost() - 1e-6:
             best = s
-    if best.secondary:
+    if best.secondary and not quick:
         best.kick(KICK_BUDGET // 4 if big else KICK_BUDGET)
     return {v: (float(best.pos[i].real), float(best.pos[i].imag)) for i, v in enumerate(pb.links)}
 
@@ -700,3 +702,74 @@ def draw(grm: GRM, out_path, fmt: str | None = None, units=None, title: str | No
     except OSError as exc:
         raise GRMError(f"cannot write {out_path}: {exc.strerror or exc}") from None
     return path
+
+
+# --------------------------------------------------------------------------- SVG text, no matplotlib
+
+SVG_PX = 40  # pixels per grid unit
+
+
+def svg_text(grm: GRM, coords=None, title: str | None = None, quick: bool = False) -> str:
+    """The drawing as SVG text written straight from the layout (no matplotlib figure): the same
+    shapes, ids and classes as :func:`render`, with text as SVG ``<text>`` (a few kB per GRM).
+    Used where thousands of drawings are made (the HTML report, the served atlas)."""
+    from html import escape
+
+    if coords is None:
+        coords = layout(grm, quick=quick)
+    elif set(coords) != set(grm.links):
+        raise GRMError("coordinates must give exactly the links of the GRM")
+    s = SVG_PX
+    margin = 0.75
+    xs = [c[0] for c in coords.values()]
+    ys = [c[1] for c in coords.values()]
+    top = 0.45 if title else 0.0
+    x0, y1 = min(xs) - margin, max(ys) + margin + top
+    w = (max(xs) - min(xs) + 2 * margin) * s
+    h = (max(ys) - min(ys) + 2 * margin + top) * s
+
+    def P(v):  # grid -> pixels, y up -> y down
+        x, y = coords[v]
+        return round((x - x0) * s, 2), round((y1 - y) * s, 2)
+
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w:g}" height="{h:g}" viewBox="0 0 {w:g} {h:g}" '
+           f'font-family="DejaVu Sans, Verdana, sans-serif">',
+           f'<rect width="{w:g}" height="{h:g}" fill="white"/>']
+    if title:
+        out.append(f'<text id="title" x="{w / 2:g}" y="{top * s / 2 + 4:g}" text-anchor="middle" font-size="12">'
+                   f'{escape(title)}</text>')
+    for a, b in grm.gear_pairs:
+        (xa, ya), (xb, yb) = P(a), P(b)
+        out.append(f'<g id="gear-{a}-{b}" class="edge gear"><line x1="{xa}" y1="{ya}" x2="{xb}" y2="{yb}" '
+                   f'stroke="black" stroke-width="{GEAR_LW * 1.4:g}"/></g>')
+    for a, b, _ in grm.turning_pairs:
+        (xa, ya), (xb, yb) = P(a), P(b)
+        out.append(f'<g id="thin-{a}-{b}" class="edge thin"><line x1="{xa}" y1="{ya}" x2="{xb}" y2="{yb}" '
+                   f'stroke="black" stroke-width="{THIN_LW * 1.4:g}"/></g>')
+    for a, b, lab in grm.turning_pairs:
+        (xa, ya), (xb, yb) = P(a), P(b)
+        cx, cy = round((xa + xb) / 2, 2), round((ya + yb) / 2, 2)
+        out.append(f'<g id="axis-{a}-{b}" class="axis-label"><rect x="{cx - 6:g}" y="{cy - 8:g}" width="12" '
+                   f'height="15" rx="3" fill="white"/><text x="{cx}" y="{cy + 4.5:g}" text-anchor="middle" '
+                   f'font-size="12.5" font-style="italic">{escape(str(lab))}</text></g>')
+    primary, inputs = set(grm.primary), set(grm.inputs)
+    r, half = NODE_R * s, RECT * s / 2
+    for v in sorted(coords):
+        x, y = P(v)
+        if v in inputs:
+            out.append(f'<g id="input-link-{v}" class="node input"><rect x="{x - half:g}" y="{y - half:g}" '
+                       f'width="{2 * half:g}" height="{2 * half:g}" fill="black" stroke="black"/></g>')
+            colour = "white"
+        elif v in primary:
+            out.append(f'<g id="primary-link-{v}" class="node primary"><circle cx="{x}" cy="{y}" r="{r:g}" '
+                       f'fill="black" stroke="black"/></g>')
+            colour = "white"
+        else:
+            out.append(f'<g id="secondary-link-{v}" class="node secondary"><circle cx="{x}" cy="{y}" r="{r:g}" '
+                       f'fill="white" stroke="black" stroke-width="1.6"/></g>')
+            colour = "black"
+        fs = 12 if v < 100 else 9
+        out.append(f'<g id="label-link-{v}" class="link-label"><text x="{x}" y="{y + fs * 0.36:g}" '
+                   f'text-anchor="middle" font-size="{fs}" font-weight="bold" fill="{colour}">{v}</text></g>')
+    out.append("</svg>")
+    return "\n".join(out) + "\n"

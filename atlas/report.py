@@ -1,15 +1,21 @@
-"""A static, self-contained HTML atlas: index.html (counts table, one card per GRM with its
-drawing, structure matrix as MathML, units and jump-over conditions, filters and search in the
-page) and one SVG drawing per GRM under svg/. No server and no network: open index.html."""
+"""A static, self-contained HTML atlas that scales to tens of thousands of GRMs.
+
+DIR/index.html is a page shell (counts table, filters, sorting, search, downloads); DIR/data.js
+holds one compact JSON object per GRM (structure matrix as MathML, units, jump-over conditions,
+decompositions), and the page renders cards from it in batches as the user scrolls. Each GRM has
+an anchor: index.html#KEY opens the page on its card. DIR/svg/KEY.svg is its drawing, written as
+SVG text straight from the project's layout (:func:`atlas.draw.svg_text`, no matplotlib figure).
+The pattern search has the CLI's semantics (``atlas.pattern``: 0 / x / *, column order free), ported
+to the page's JavaScript. No server and no network: open index.html."""
 from __future__ import annotations
 
 import html
 import json
 import re
+from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable
 
-import sympy
 from sympy.printing.mathml import mathml
 
 from .enumerate import GRMRecord
@@ -19,52 +25,216 @@ from .model import GRM
 _SUB = re.compile(r"(<msub><mi>e</mi><mrow><mi>[^<]*</mi>)<mo> </mo>")
 
 
-def matrix_mathml(rows: list[list[str]]) -> str:
-    M = sympy.Matrix([[parse(x) for x in r] for r in rows])
-    body = mathml(M, printer="presentation")
+@lru_cache(maxsize=65536)
+def entry_mathml(text: str) -> str:
+    """Presentation MathML of one matrix entry (entries repeat a lot across an atlas: cached)."""
+    body = mathml(parse(text), printer="presentation")
     body = _SUB.sub(r"\1<mo>,</mo>", body)  # e_{k,j}
-    body = body.replace("&InvisibleTimes;", "&#8290;")
-    return f'<math display="block">{body}</math>'
+    return body.replace("&InvisibleTimes;", "&#8290;")
 
+
+def matrix_mathml(rows: list[list[str]]) -> str:
+    """The matrix as MathML Core: an mtable between brackets that stretch to its height (an
+    ``mo`` with stretchy/fence set, as MathML Core renders them; not the deprecated mfenced)."""
+    body = "".join("<mtr>" + "".join(f"<mtd>{entry_mathml(x)}</mtd>" for x in r) + "</mtr>" for r in rows)
+    return ('<math display="block"><mrow><mo fence="true" form="prefix" stretchy="true" symmetric="true">[</mo>'
+            f'<mtable>{body}</mtable><mo fence="true" form="postfix" stretchy="true" symmetric="true">]</mo></mrow></math>')
+
+
+def jump_text(j: dict) -> str:
+    side = "; ".join(j.get("side_conditions") or [])
+    return (f"joint {j['joint']} free of input {j['input']} when {j['condition']}" + (f" (with {side})" if side else ""))
+
+
+def card_data(rec: GRMRecord) -> dict:
+    """What the page needs of one GRM (short keys: the file holds thousands)."""
+    return {
+        "k": rec.key, "d": rec.dof, "l": rec.links, "g": rec.gear_pairs, "j": int(rec.jointed),
+        "o": int(rec.jump_over_capable), "p": rec.pattern, "u": rec.unit_names, "i": rec.graph["inputs"],
+        "a": rec.structure_matrix, "m": matrix_mathml(rec.structure_matrix),
+        "c": [jump_text(j) for j in rec.jump_over],
+        "x": [d["text"] for d in rec.decompositions[:4]], "n": len(rec.decompositions),
+    }
+
+
+# Brackets stretch only with a font that has an OpenType MATH table: name the common ones.
+MATH_FONTS = '"DejaVu Math TeX Gyre","STIX Two Math","Cambria Math","Latin Modern Math","TeX Gyre Pagella Math",math'
 
 CSS = """
 body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}
 h1{font-size:1.4em;margin:0 0 .3em}
 table.counts{border-collapse:collapse;margin:.5em 0 1em}
 table.counts td,table.counts th{border:1px solid #bbb;padding:.15em .6em;text-align:right}
-#filters{position:sticky;top:0;background:#f6f6f6;padding:.6em;border:1px solid #ddd;display:flex;gap:1em;flex-wrap:wrap;align-items:center;z-index:2}
+#filters{position:sticky;top:0;background:#f6f6f6;padding:.6em;border:1px solid #ddd;display:flex;gap:.8em 1.2em;flex-wrap:wrap;align-items:center;z-index:2}
+#filters input[type=search]{width:13em}
+#perr{color:#b00;font-size:.85em}
 #cards{display:flex;flex-wrap:wrap;gap:1em;margin-top:1em}
 .card{border:1px solid #ccc;border-radius:6px;padding:.7em;width:430px;background:#fff}
+.card.target{outline:3px solid #e90}
 .card h2{font-size:.95em;font-family:monospace;margin:0 0 .3em}
-.card img{width:100%;height:auto;border:1px solid #eee}
+.card h2 a{color:inherit;text-decoration:none}
+.card img{width:100%;height:auto;border:1px solid #eee;min-height:120px}
 .meta{font-size:.85em;color:#555}
 .jump{color:#a40;font-size:.85em}
 .dec{font-size:.8em;color:#333}
-math{font-size:.9em}
+math{font-size:1.05em;margin:.4em 0;font-family:""" + MATH_FONTS + """}
+#more{height:40px;margin:1em;color:#777}
 """
 
-JS = """
+# The pattern matcher is atlas/pattern.py's, line for line: parse_pattern, Pattern.assignments
+# (a bijection pattern column -> matrix column by backtracking) and matches_rows.
+JS = r"""
 (function(){
-  var cards = Array.prototype.slice.call(document.querySelectorAll('.card'));
-  var f = {dof: document.getElementById('f-dof'), links: document.getElementById('f-links'),
-           unit: document.getElementById('f-unit'), jump: document.getElementById('f-jump'),
-           q: document.getElementById('f-q')};
-  var shown = document.getElementById('shown');
-  function apply(){
-    var n = 0, q = f.q.value.trim().toLowerCase();
-    cards.forEach(function(c){
-      var ok = (!f.dof.value || c.dataset.dof === f.dof.value)
-        && (!f.links.value || c.dataset.links === f.links.value)
-        && (!f.unit.value || (' ' + c.dataset.units + ' ').indexOf(' ' + f.unit.value + ' ') >= 0)
-        && (!f.jump.checked || c.dataset.jump === '1')
-        && (!q || c.dataset.search.indexOf(q) >= 0);
-      c.style.display = ok ? '' : 'none';
-      if (ok) n++;
+'use strict';
+var D = window.ATLAS_DATA, ALL = D.grms, BATCH = 60;
+var $ = function(id){ return document.getElementById(id); };
+var f = {dof: $('f-dof'), links: $('f-links'), unit: $('f-unit'), jump: $('f-jump'), kind: $('f-kind'),
+         q: $('f-q'), pattern: $('f-pattern'), sort: $('f-sort')};
+var shown = [], rendered = 0, cards = $('cards');
+
+function parsePattern(text){
+  if (!text.trim()) throw new Error("pattern is empty: write rows separated by '/', entries 0, x or *");
+  var rows = text.split('/').map(function(part, i){
+    var toks = part.split(/\s+/).filter(function(t){ return t.length; });
+    if (!toks.length) throw new Error('pattern row ' + (i + 1) + ' is empty');
+    return toks.map(function(t){
+      var t2 = t.toLowerCase();
+      if (t2 !== '0' && t2 !== 'x' && t2 !== '*') throw new Error('pattern row ' + (i + 1) + ": bad token '" + t + "' (use 0, x or *)");
+      return t2;
     });
-    shown.textContent = n;
+  });
+  rows.forEach(function(r, i){
+    if (r.length !== rows.length) throw new Error('pattern must be square: row ' + (i + 1) + ' has ' + r.length + ' entries, there are ' + rows.length + ' rows');
+  });
+  return rows;
+}
+function matchesRows(pat, rows){
+  var n = pat.length;
+  if (rows.length !== n) return false;
+  var used = [], c, r;
+  for (c = 0; c < n; c++) used.push(false);
+  function ok(pc, mc){
+    for (r = 0; r < n; r++){ var p = pat[r][pc]; if (!(p === '*' || p === rows[r][mc])) return false; }
+    return true;
   }
-  ['change','input'].forEach(function(ev){ Object.keys(f).forEach(function(k){ f[k].addEventListener(ev, apply); }); });
-  apply();
+  function rec(pc){
+    if (pc === n) return true;
+    for (var mc = 0; mc < n; mc++){
+      if (!used[mc] && ok(pc, mc)){ used[mc] = true; if (rec(pc + 1)) return true; used[mc] = false; }
+    }
+    return false;
+  }
+  return rec(0);
+}
+window.atlasPattern = {parse: parsePattern, matches: matchesRows};
+
+ALL.forEach(function(g, i){
+  g.rows = g.p.split(' / ').map(function(r){ return r.split(' '); });
+  g.search = [g.k, g.p, g.j ? 'jointed' : 'disjointed'].concat(g.u).join(' ').toLowerCase();
+  g.ord = i;
+});
+var SORTS = {
+  size: function(a, b){ return a.ord - b.ord; },
+  key: function(a, b){ return a.k < b.k ? -1 : a.k > b.k ? 1 : 0; },
+  links_desc: function(a, b){ return b.d - a.d || b.l - a.l || a.ord - b.ord; },
+  gears: function(a, b){ return a.g - b.g || a.ord - b.ord; },
+  decomps: function(a, b){ return b.n - a.n || a.ord - b.ord; },
+  jump: function(a, b){ return b.c.length - a.c.length || a.ord - b.ord; }
+};
+function esc(s){ return String(s).replace(/[&<>"]/g, function(c){ return {'&':'&amp;','<':'&lt;','>':'&gt;','"':'&quot;'}[c]; }); }
+function card(g){
+  var el = document.createElement('div');
+  el.className = 'card'; el.id = g.k;
+  el.setAttribute('data-dof', g.d); el.setAttribute('data-links', g.l);
+  var kind = g.j ? 'jointed' : 'disjointed';
+  el.innerHTML = '<h2><a href="#' + g.k + '" title="link to this GRM">' + g.k + '</a></h2>'
+    + '<div class="meta">' + g.d + ' DOF, ' + g.l + ' links, ' + g.g + ' gear pairs, ' + kind
+    + '; inputs [' + g.i.join(', ') + ']; units ' + esc(g.u.join(', ')) + '</div>'
+    + '<img src="svg/' + g.k + '.svg" alt="graph of GRM ' + g.k + '" loading="lazy" width="430" height="240">'
+    + g.m
+    + g.c.map(function(t){ return '<div class="jump">jump-over: ' + esc(t) + '</div>'; }).join('')
+    + g.x.map(function(t){ return '<div class="dec">' + esc(t) + '</div>'; }).join('')
+    + (g.n > g.x.length ? '<div class="dec">(+' + (g.n - g.x.length) + ' more)</div>' : '');
+  return el;
+}
+function renderMore(upto){
+  var end = Math.min(shown.length, Math.max(rendered + BATCH, upto || 0));
+  var frag = document.createDocumentFragment();
+  for (; rendered < end; rendered++) frag.appendChild(card(shown[rendered]));
+  cards.appendChild(frag);
+  $('more').textContent = rendered < shown.length ? (shown.length - rendered) + ' more below' : '';
+}
+function apply(){
+  var pat = null;
+  $('perr').textContent = '';
+  if (f.pattern.value.trim()){
+    try { pat = parsePattern(f.pattern.value); } catch (e) { $('perr').textContent = e.message; }
+  }
+  var q = f.q.value.trim().toLowerCase();
+  shown = ALL.filter(function(g){
+    return (!f.dof.value || String(g.d) === f.dof.value)
+      && (!f.links.value || String(g.l) === f.links.value)
+      && (!f.unit.value || g.u.indexOf(f.unit.value) >= 0)
+      && (!f.jump.checked || g.o === 1)
+      && (!f.kind.value || (f.kind.value === 'jointed') === (g.j === 1))
+      && (!q || g.search.indexOf(q) >= 0)
+      && (!pat || matchesRows(pat, g.rows));
+  });
+  shown.sort(SORTS[f.sort.value] || SORTS.size);
+  cards.innerHTML = ''; rendered = 0;
+  $('shown').textContent = shown.length;
+  renderMore();
+}
+function openHash(){
+  var key = decodeURIComponent(location.hash.slice(1));
+  if (!key) return;
+  var i = shown.findIndex(function(g){ return g.k === key; });
+  if (i < 0 && ALL.some(function(g){ return g.k === key; })){
+    Object.keys(f).forEach(function(k){ if (f[k].type === 'checkbox') f[k].checked = false; else if (k !== 'sort') f[k].value = ''; });
+    apply();
+    i = shown.findIndex(function(g){ return g.k === key; });
+  }
+  if (i < 0) return;
+  if (i >= rendered) renderMore(i + 1);
+  var prev = document.querySelector('.card.target');
+  if (prev) prev.classList.remove('target');
+  var el = document.getElementById(key);
+  el.classList.add('target');
+  el.scrollIntoView({block: 'start'});
+}
+function exportText(kind){
+  var rows = shown.map(function(g){
+    return {key: g.k, dof: g.d, links: g.l, gear_pairs: g.g, jointed: !!g.j, jump_over: !!g.o, pattern: g.p,
+            units: g.u, inputs: g.i, structure_matrix: g.a, jump_over_conditions: g.c};
+  });
+  var text, type;
+  if (kind === 'json'){ text = JSON.stringify(rows, null, 1) + '\n'; type = 'application/json'; }
+  else {
+    var q = function(v){ v = String(v); return /[",\n]/.test(v) ? '"' + v.replace(/"/g, '""') + '"' : v; };
+    text = 'key,dof,links,gear_pairs,jointed,jump_over,pattern,units\n' + rows.map(function(r){
+      return [r.key, r.dof, r.links, r.gear_pairs, +r.jointed, +r.jump_over, r.pattern, r.units.join(' ')].map(q).join(',');
+    }).join('\n') + '\n';
+    type = 'text/csv';
+  }
+  return {text: text, type: type};
+}
+window.atlasExport = exportText;
+function download(kind){
+  var t = exportText(kind), text = t.text, type = t.type;
+  var a = document.createElement('a');
+  a.href = URL.createObjectURL(new Blob([text], {type: type}));
+  a.download = 'grm-atlas.' + kind;
+  document.body.appendChild(a); a.click(); a.remove();
+}
+['change', 'input'].forEach(function(ev){ Object.keys(f).forEach(function(k){ f[k].addEventListener(ev, apply); }); });
+$('dl-json').addEventListener('click', function(){ download('json'); });
+$('dl-csv').addEventListener('click', function(){ download('csv'); });
+new IntersectionObserver(function(es){
+  if (es.some(function(e){ return e.isIntersecting; }) && rendered < shown.length) renderMore();
+}, {rootMargin: '800px'}).observe($('more'));
+window.addEventListener('hashchange', openHash);
+apply();
+openHash();
 })();
 """
 
@@ -76,60 +246,44 @@ def _options(values, label) -> str:
     return "".join(opts)
 
 
-def _card(rec: GRMRecord, img: str) -> str:
-    units = rec.unit_names
-    kind = "jointed" if rec.jointed else "disjointed"
-    search = " ".join([rec.key, rec.pattern, kind] + units).lower()
-    jumps = "".join(
-        f'<div class="jump">jump-over: joint {j["joint"]} free of input {j["input"]} when '
-        f'{html.escape(j["condition"])}'
-        + (f' (with {html.escape("; ".join(j["side_conditions"]))})' if j.get("side_conditions") else "")
-        + "</div>"
-        for j in rec.jump_over
-    )
-    decs = "".join(f'<div class="dec">{html.escape(d["text"])}</div>' for d in rec.decompositions[:4])
-    more = f'<div class="dec">(+{len(rec.decompositions) - 4} more)</div>' if len(rec.decompositions) > 4 else ""
-    return (
-        f'<div class="card" id="g-{rec.key}" data-key="{rec.key}" data-dof="{rec.dof}" data-links="{rec.links}" '
-        f'data-units="{html.escape(" ".join(units))}" data-jump="{int(rec.jump_over_capable)}" data-search="{html.escape(search)}">'
-        f"<h2>{rec.key}</h2>"
-        f'<div class="meta">{rec.dof} DOF, {rec.links} links, {rec.gear_pairs} gear pairs, {kind}; '
-        f'inputs {rec.graph["inputs"]}; units {html.escape(", ".join(units))}</div>'
-        f'<img src="{img}" alt="graph of GRM {rec.key}" loading="lazy">'
-        f"{matrix_mathml(rec.structure_matrix)}{jumps}{decs}{more}</div>"
-    )
+def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict], title: str = "grm-atlas",
+                 progress: Callable[[int], None] | None = None, full_layout: bool = False) -> int:
+    """Write DIR/index.html, DIR/data.js and DIR/svg/<key>.svg; returns the number of GRMs.
 
+    Drawings use the quick layout (:func:`atlas.draw.layout` with ``quick=True``) unless
+    ``full_layout``; the data are written as they come, so memory holds one card at a time."""
+    from .draw import svg_text
+    from .units import _order, get
 
-def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict], render: Callable[[GRM], bytes] | None = None,
-                 title: str = "grm-atlas", progress: Callable[[int], None] | None = None) -> int:
-    """Write DIR/index.html and DIR/svg/<key>.svg; returns the number of cards."""
-    if render is None:
-        from .draw import render as draw_render
-
-        render = lambda g: draw_render(g, "svg")  # noqa: E731
     out = Path(out)
     (out / "svg").mkdir(parents=True, exist_ok=True)
-    cards, dofs, links, units = [], set(), set(), set()
-    for rec in records:
-        img = f"svg/{rec.key}.svg"
-        (out / img).write_bytes(render(GRM.from_json(rec.graph)))
-        cards.append(_card(rec, img))
-        dofs.add(rec.dof)
-        links.add(rec.links)
-        units.update(rec.unit_names)
-        if progress:
-            progress(1)
+    n, dofs, links, units = 0, set(), set(), set()
+    with open(out / "data.js", "w", encoding="utf-8") as data:
+        data.write('window.ATLAS_DATA = {"grms": [\n')
+        for rec in records:
+            (out / "svg" / f"{rec.key}.svg").write_text(svg_text(GRM.from_json(rec.graph), quick=not full_layout),
+                                                         encoding="utf-8")
+            data.write(("," if n else "") + json.dumps(card_data(rec), separators=(",", ":"), ensure_ascii=False) + "\n")
+            n += 1
+            dofs.add(rec.dof)
+            links.add(rec.links)
+            units.update(rec.unit_names)
+            if progress:
+                progress(1)
+        data.write("]};\n")
     rows = "".join(
         f"<tr><td>{r['dof']}</td><td>{r['links']}</td><td>{r['total']}</td><td>{r['disjointed']}</td>"
         f"<td>{r['jointed']}</td><td>{r['jump_over']}</td></tr>"
         for r in counts
     )
-    from .units import _order, get
-
     unit_list = sorted(units, key=lambda nm: _order(get(nm)))
+    sorts = [("size", "DOF, links, key"), ("key", "key"), ("links_desc", "most links first"),
+             ("gears", "fewest gear pairs"), ("decomps", "most decompositions"), ("jump", "most jump-over conditions")]
+    sort_opts = "".join(f'<option value="{v}">{html.escape(t)}</option>' for v, t in sorts)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <meta name="viewport" content="width=device-width, initial-scale=1">
+<link rel="icon" href="data:,">
 <style>{CSS}</style></head><body>
 <h1>{html.escape(title)}: geared robot manipulators</h1>
 <table class="counts"><thead><tr><th>DOF</th><th>links</th><th>total</th><th>disjointed</th><th>jointed</th><th>jump-over</th></tr></thead>
@@ -138,14 +292,20 @@ def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict], re
 <label>DOF <select id="f-dof">{_options(sorted(dofs), "any")}</select></label>
 <label>links <select id="f-links">{_options(sorted(links), "any")}</select></label>
 <label>unit <select id="f-unit">{_options(unit_list, "any")}</select></label>
+<label>kind <select id="f-kind"><option value="">any</option><option value="jointed">jointed</option><option value="disjointed">disjointed</option></select></label>
 <label><input type="checkbox" id="f-jump"> jump-over only</label>
-<label>search <input type="search" id="f-q" placeholder="key, unit, pattern"></label>
-<span><b id="shown">{len(cards)}</b> of {len(cards)} GRMs shown</span>
+<label>pattern <input type="search" id="f-pattern" placeholder="x x x / 0 * x / 0 x 0"></label><span id="perr"></span>
+<label>search <input type="search" id="f-q" placeholder="key, unit, kind"></label>
+<label>sort <select id="f-sort">{sort_opts}</select></label>
+<span><b id="shown">{n}</b> of {n} GRMs shown</span>
+<button type="button" id="dl-json">download JSON</button><button type="button" id="dl-csv">download CSV</button>
 </div>
-<div id="cards">{''.join(cards)}</div>
+<div id="cards"></div>
+<div id="more"></div>
+<script src="data.js"></script>
 <script>{JS}</script>
 </body></html>
 """
     (out / "index.html").write_text(page, encoding="utf-8")
-    (out / "atlas.json").write_text(json.dumps({"count": len(cards)}) + "\n")
-    return len(cards)
+    (out / "atlas.json").write_text(json.dumps({"count": n}) + "\n")
+    return n

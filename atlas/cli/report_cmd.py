@@ -13,11 +13,13 @@ from .atlas_cmd import db_option, filter_options, make_filters, progress_bar, qu
 
 @click.command("report")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="Folder to write index.html and svg/ into.")
+@click.option("--full-layout", is_flag=True, help="Draw with draw's full layout search (~8x slower) instead of the quick one.")
 @filter_options
 @db_option
 @quiet_option
-def report_command(out, dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, quiet):
-    """Write a self-contained HTML atlas (counts, one card per GRM, filters and search)."""
+def report_command(out, full_layout, dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, quiet):
+    """Write a self-contained HTML atlas (counts, cards loaded as you scroll, filters, pattern
+    search, sorting, downloads, one anchor per GRM: index.html#KEY)."""
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_store(db)
     recs = [A.row_to_record(r) for r in A.query(store, f)]
@@ -29,7 +31,7 @@ def report_command(out, dof, links, max_links, unit, jointed, jump_over, pattern
 
         raise GRMError(f"cannot create --out folder {out}: {exc.strerror}") from None
     with progress_bar(len(recs), quiet, "drawing") as bar:
-        n = write_report(Path(out), recs, counts, progress=bar.update)
+        n = write_report(Path(out), recs, counts, progress=bar.update, full_layout=full_layout)
     click.echo(f"wrote {n} GRMs to {Path(out) / 'index.html'}")
 
 
