@@ -14,6 +14,7 @@ import sympy
 
 from ..enumerate import JOINTED_CHOICES, Params, Stats, iter_parts, merge, parse_dof, tasks_for, unit_names
 from ..exprs import parse
+from ..interchange import FORMATS as GRAPH_FORMATS
 from ..model import GRMError
 from ..pattern import parse_pattern
 from ..store import atlas as A
@@ -338,12 +339,20 @@ def export_object(rec) -> dict:
 @click.command("export")
 @filter_options
 @db_option
-@click.option("--format", "fmt", type=click.Choice(["json", "jsonl", "csv"]), default="json", show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["json", "jsonl", "csv", *GRAPH_FORMATS]), default="json", show_default=True,
+              help="json/jsonl/csv: the atlas records; graphml/gml/dot/graph6: the underlying graphs (docs/BROWSE.md).")
 def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, fmt):
     """Export GRMs (graph in canonical numbering, structure matrix, decompositions, jump-over)."""
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_store(db)
     out = sys.stdout
+    if fmt in GRAPH_FORMATS:
+        from ..interchange import write as write_graphs
+        from ..model import GRM
+
+        write_graphs(fmt, ((row.key, GRM.from_json(json.loads(row.graph))) for row in A.query(store, f)), out)
+        out.flush()
+        return
     if fmt == "csv":
         w = csv.writer(out, lineterminator="\n")
         w.writerow(["key", "dof", "links", "jointed", "jump_over", "pattern", "units", "graph", "structure_matrix", "decompositions", "jump_over_conditions"])

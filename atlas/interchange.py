@@ -1,0 +1,100 @@
+"""The underlying graph of a GRM in formats other graph tools read: GraphML, GML, DOT, graph6.
+
+One graph per GRM (:func:`to_networkx`): links are nodes, with ``role`` (base, primary, input,
+secondary; a primary link driven directly is ``primary`` with an ``input_column``),
+``primary_index`` (position on the primary chain, -1 off it) and ``input_column`` (the
+structure-matrix column of an input link, -1 otherwise). Turning pairs are edges with
+``kind="turning"``, their ``axis`` label and ``pivot`` (the link nearer the base); gear pairs are
+edges with ``kind="gear"`` and their ``ratio`` symbol ``e_k_j``. The graph carries ``key`` and
+``dof``. A turning pair and a gear pair never join the same two links, so a simple graph holds it.
+
+Several GRMs: GraphML puts one ``<graph>`` element per GRM in one document; GML and DOT write one
+graph block after another; graph6 one line per GRM, nodes numbered 0.. in increasing link id (it
+keeps the adjacency only: no roles, kinds or labels). Output is deterministic (insertion order is
+the links' and pairs' order in the canonical graph)."""
+from __future__ import annotations
+
+from typing import Iterable, TextIO
+
+import networkx as nx
+
+from .exprs import ratio_name
+from .model import GRM
+
+FORMATS = ("graphml", "gml", "dot", "graph6")
+
+
+def to_networkx(grm: GRM, key: str = "") -> nx.Graph:
+    G = nx.Graph(key=key, dof=grm.dof)
+    primary = {v: i for i, v in enumerate(grm.primary)}
+    inputs = {v: i for i, v in enumerate(grm.inputs)}
+    for v in grm.links:
+        if v == grm.base:
+            role = "base"
+        elif v in primary:
+            role = "primary"
+        elif v in inputs:
+            role = "input"
+        else:
+            role = "secondary"
+        G.add_node(v, role=role, primary_index=primary.get(v, -1), input_column=inputs.get(v, -1))
+    for a, b, axis in grm.turning_pairs:
+        G.add_edge(a, b, kind="turning", axis=str(axis), pivot=a)
+    for j, k in grm.gear_pairs:
+        G.add_edge(j, k, kind="gear", ratio=ratio_name(j, k))
+    return G
+
+
+def _dot_id(x) -> str:
+    return '"' + str(x).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def dot_text(G: nx.Graph) -> str:
+    """DOT (Graphviz) text of one graph, written directly (no pygraphviz/pydot needed): gear pairs
+    bold, turning pairs labelled with their axis, input links as boxes."""
+    out = [f"graph {_dot_id(G.graph.get('key') or 'grm')} {{", f"  dof={G.graph.get('dof', 0)};"]
+    shape = {"base": "circle", "primary": "circle", "input": "box", "secondary": "circle"}
+    for v, d in G.nodes(data=True):
+        attrs = {**d, "shape": shape[d["role"]] if d["input_column"] < 0 else "box",
+                 "style": "filled" if d["role"] != "secondary" else "solid"}
+        out.append(f"  {v} [" + ", ".join(f"{k}={_dot_id(x)}" for k, x in attrs.items()) + "];")
+    for a, b, d in G.edges(data=True):
+        extra = {"label": d["axis"]} if d["kind"] == "turning" else {"penwidth": 4}
+        out.append(f"  {a} -- {b} [" + ", ".join(f"{k}={_dot_id(x)}" for k, x in {**d, **extra}.items()) + "];")
+    out.append("}")
+    return "\n".join(out) + "\n"
+
+
+def graph6_line(G: nx.Graph) -> str:
+    H = nx.convert_node_labels_to_integers(G, ordering="sorted")
+    return nx.to_graph6_bytes(H, nodes=sorted(H), header=False).decode("ascii")
+
+
+def write(fmt: str, grms: Iterable[tuple[str, GRM]], out: TextIO) -> int:
+    """Write (key, GRM) pairs to ``out`` in ``fmt``; returns how many were written."""
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown graph format {fmt!r} (have: {', '.join(FORMATS)})")
+    n = 0
+    if fmt == "graphml":
+        from networkx.readwrite.graphml import GraphMLWriter
+
+        w = GraphMLWriter(encoding="utf-8", prettyprint=True)
+        for key, g in grms:
+            G = to_networkx(g, key)
+            G.graph["id"] = key  # the <graph id="..."> attribute (networkx takes it out of the data)
+            w.add_graph_element(G)
+            n += 1
+        out.write(str(w))
+        if not str(w).endswith("\n"):
+            out.write("\n")
+        return n
+    for key, g in grms:
+        G = to_networkx(g, key)
+        if fmt == "gml":
+            out.write("\n".join(nx.generate_gml(G)) + "\n")
+        elif fmt == "dot":
+            out.write(dot_text(G))
+        else:
+            out.write(graph6_line(G))
+        n += 1
+    return n
