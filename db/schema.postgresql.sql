@@ -1,4 +1,4 @@
--- grm-atlas atlas schema, version 1, postgresql dialect.
+-- grm-atlas atlas schema, version 2, postgresql dialect.
 -- Generated from atlas/store/models.py by scripts/dump_schema.py: do not edit by hand.
 
 CREATE TABLE meta (
@@ -94,4 +94,28 @@ CREATE TABLE matrix_entries (
 	FOREIGN KEY(grm_id) REFERENCES grms (id) ON DELETE CASCADE
 );
 
-INSERT INTO meta (name, value) VALUES ('schema_version', '1');
+CREATE VIEW atlas_grms AS
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+  (SELECT json_agg(r.cells ORDER BY r."row")::text FROM
+    (SELECT e."row" AS "row", json_agg(e.expr ORDER BY e.col) AS cells
+     FROM matrix_entries e WHERE e.grm_id = g.id GROUP BY e."row") r) AS matrix_json,
+  (SELECT coalesce(json_agg(gu.unit ORDER BY gu.unit), '[]'::json)::text
+     FROM grm_units gu WHERE gu.grm_id = g.id) AS units_json,
+  (SELECT count(*) FROM decompositions d WHERE d.grm_id = g.id) AS decompositions,
+  (SELECT count(*) FROM jump_overs j WHERE j.grm_id = g.id) AS jump_over_conditions,
+  (g.graph::json -> 'inputs')::text AS inputs_json,
+  g.graph AS graph_json
+FROM grms g;
+
+CREATE VIEW atlas_jump_overs AS
+SELECT g.key, g.dof, g.links, j.ordinal, j.joint, j.input,
+  (SELECT (k.ord - 1)::integer FROM json_array_elements_text(g.graph::json -> 'inputs') WITH ORDINALITY AS k(v, ord)
+    WHERE k.v::integer = j.input) AS input_column,
+  j.data::json ->> 'ratio' AS ratio,
+  j.data::json ->> 'condition' AS condition,
+  (j.data::json -> 'side_conditions')::text AS side_conditions_json,
+  (j.data::json -> 'later_joints')::text AS later_joints_json,
+  j.grm_id
+FROM jump_overs j JOIN grms g ON g.id = j.grm_id;
+
+INSERT INTO meta (name, value) VALUES ('schema_version', '2');

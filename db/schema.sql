@@ -1,4 +1,4 @@
--- grm-atlas atlas schema, version 1, sqlite dialect.
+-- grm-atlas atlas schema, version 2, sqlite dialect.
 -- Generated from atlas/store/models.py by scripts/dump_schema.py: do not edit by hand.
 
 CREATE TABLE meta (
@@ -94,4 +94,29 @@ CREATE TABLE matrix_entries (
 	FOREIGN KEY(grm_id) REFERENCES grms (id) ON DELETE CASCADE
 );
 
-INSERT INTO meta (name, value) VALUES ('schema_version', '1');
+CREATE VIEW atlas_grms AS
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+  (SELECT json_group_array(json(r.cells)) FROM
+    (SELECT e."row" AS "row",
+       (SELECT json_group_array(c.expr) FROM
+         (SELECT e2.expr FROM matrix_entries e2 WHERE e2.grm_id = g.id AND e2."row" = e."row" ORDER BY e2.col) c) AS cells
+     FROM matrix_entries e WHERE e.grm_id = g.id AND e.col = 0 ORDER BY e."row") r) AS matrix_json,
+  (SELECT json_group_array(u.unit) FROM
+    (SELECT gu.unit FROM grm_units gu WHERE gu.grm_id = g.id ORDER BY gu.unit) u) AS units_json,
+  (SELECT count(*) FROM decompositions d WHERE d.grm_id = g.id) AS decompositions,
+  (SELECT count(*) FROM jump_overs j WHERE j.grm_id = g.id) AS jump_over_conditions,
+  json_extract(g.graph, '$.inputs') AS inputs_json,
+  g.graph AS graph_json
+FROM grms g;
+
+CREATE VIEW atlas_jump_overs AS
+SELECT g.key, g.dof, g.links, j.ordinal, j.joint, j.input,
+  (SELECT CAST(k.key AS INTEGER) FROM json_each(g.graph, '$.inputs') k WHERE k.value = j.input) AS input_column,
+  json_extract(j.data, '$.ratio') AS ratio,
+  json_extract(j.data, '$.condition') AS condition,
+  json_extract(j.data, '$.side_conditions') AS side_conditions_json,
+  json_extract(j.data, '$.later_joints') AS later_joints_json,
+  j.grm_id
+FROM jump_overs j JOIN grms g ON g.id = j.grm_id;
+
+INSERT INTO meta (name, value) VALUES ('schema_version', '2');

@@ -250,7 +250,7 @@ def test_by_prefix(tmp_path, recs_2_7):
 def test_schema_version_recorded_and_tables(tmp_path):
     store = new_store(tmp_path)
     with store.session() as s:
-        assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION) == "1"
+        assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION) == "2"
     insp = inspect(store.engine)
     assert set(insp.get_table_names()) == {"meta", "runs", "units", "grms", "matrix_entries", "decompositions",
                                            "grm_units", "jump_overs"}
@@ -258,6 +258,7 @@ def test_schema_version_recorded_and_tables(tmp_path):
     assert {"ix_grms_size", "ix_grms_jointed", "ix_grms_jump", "ix_grms_pattern"} <= idx
     assert "ix_grm_units_unit" in {i["name"] for i in insp.get_indexes("grm_units")}
     assert any(u["column_names"] == ["key"] for u in insp.get_unique_constraints("grms"))
+    assert set(insp.get_view_names()) == {"atlas_grms", "atlas_jump_overs"}
     # opening again neither re-creates nor re-stamps
     store.close()
     store = open_store(str(tmp_path / "a.sqlite"), create=True)
@@ -287,7 +288,7 @@ def test_schema_sql_creates_a_usable_atlas(tmp_path, recs_2_7):
     con = sqlite3.connect(p)
     con.executescript((REPO / "db" / "schema.sql").read_text())
     con.close()
-    store = open_store(str(p))  # a read open: accepted as version 1, nothing to migrate
+    store = open_store(str(p))  # a read open: accepted at the current version, nothing to migrate
     store.close()
     store = open_store(str(p), create=True)
     A.add_records(store, recs_2_7)
@@ -295,22 +296,22 @@ def test_schema_sql_creates_a_usable_atlas(tmp_path, recs_2_7):
 
 
 def test_migration_path_to_a_next_version(tmp_path, monkeypatch, recs_2_7):
-    p = tmp_path / "v1.sqlite"
+    p = tmp_path / "v2.sqlite"
     store = open_store(str(p), create=True)
     A.add_records(store, recs_2_7)
     store.close()
     ran = []
 
-    def _to_2(conn):
+    def _to_3(conn):
         ran.append(True)
         conn.execute(text("ALTER TABLE grms ADD COLUMN note TEXT"))
 
-    monkeypatch.setattr(models, "SCHEMA_VERSION", 2)
-    monkeypatch.setitem(migrations.STEPS, 2, _to_2)
+    monkeypatch.setattr(models, "SCHEMA_VERSION", 3)
+    monkeypatch.setitem(migrations.STEPS, 3, _to_3)
     store = open_store(str(p), create=True)
     assert ran == [True]
     with store.session() as s:
-        assert s.get(Meta, "schema_version").value == "2"
+        assert s.get(Meta, "schema_version").value == "3"
     assert "note" in {c["name"] for c in inspect(store.engine).get_columns("grms")}
     assert len(all_records(store)) == len(recs_2_7)
     store.close()
@@ -319,15 +320,15 @@ def test_migration_path_to_a_next_version(tmp_path, monkeypatch, recs_2_7):
     # a fresh database is created at the current version directly, without running the steps
     fresh = open_store(str(tmp_path / "fresh.sqlite"), create=True)
     with fresh.session() as s:
-        assert s.get(Meta, "schema_version").value == "2"
+        assert s.get(Meta, "schema_version").value == "3"
     assert ran == [True]
 
 
 def test_missing_migration_step_is_an_error(tmp_path, monkeypatch):
-    p = tmp_path / "v1.sqlite"
+    p = tmp_path / "v2.sqlite"
     open_store(str(p), create=True).close()
-    monkeypatch.setattr(models, "SCHEMA_VERSION", 2)
-    with pytest.raises(RuntimeError, match="no migration to schema version 2"):
+    monkeypatch.setattr(models, "SCHEMA_VERSION", 3)
+    with pytest.raises(RuntimeError, match="no migration to schema version 3"):
         open_store(str(p), create=True)
 
 
@@ -372,8 +373,8 @@ def test_newer_schema_is_refused_and_untouched(tmp_path_factory, tmp_path, cmd):
 
 def test_newer_schema_refused_by_open_store(tmp_path_factory, tmp_path):
     db = copy_db(built_db(tmp_path_factory, 2, 6), tmp_path, "newer.sqlite")
-    sql(db, "UPDATE meta SET value = '2' WHERE name = 'schema_version'")
-    with pytest.raises(GRMError, match="schema version 2, newer than this grm-atlas understands \\(1\\)"):
+    sql(db, "UPDATE meta SET value = '3' WHERE name = 'schema_version'")
+    with pytest.raises(GRMError, match="schema version 3, newer than this grm-atlas understands \\(2\\)"):
         open_store(str(db), create=True)
 
 
@@ -529,7 +530,7 @@ def test_postgresql_same_code(tmp_path_factory):
         ok("verify", "--db", PG_URL, "--quiet")
         store = open_store(PG_URL)
         with store.session() as s:
-            assert s.get(Meta, "schema_version").value == "1"
+            assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION)
             assert [r.status for r in s.scalars(select(Run))] == ["done", "done"]
         store.close()
     finally:

@@ -214,6 +214,8 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
     if version is None and not create:
         eng.dispose()
         raise GRMError(f"database {describe_url(url)} holds no atlas yet: run `grm-atlas enumerate` on it first")
+    if version is not None and version < target and not create and not migrations.read_needs_upgrade(version):
+        return store  # only views are missing, which no command reads: a read open writes nothing
     if version is None or version < target:
         try:
             migrations.upgrade(eng.execution_options(atlas_write=True), version)

@@ -8,24 +8,117 @@ The schema version lives in the database, in the ``meta`` table (``name='schema_
   ``STEPS[v+1] .. STEPS[SCHEMA_VERSION]``, each in its own transaction together with its stamp.
 * A database at a version newer than this code knows is refused (db.open_store).
 
-Adding version 2: change models.py, set ``models.SCHEMA_VERSION = 2``, write ``_to_2(conn)`` below
+Version 2 added the SQL views ``atlas_grms`` and ``atlas_jump_overs`` (``_to_2``; VIEWS below).
+A read open does not migrate across a step that only adds views (VIEW_ONLY_STEPS); ``enumerate``
+and ``serve`` do.
+
+Adding version 3: change models.py, set ``models.SCHEMA_VERSION = 3``, write ``_to_3(conn)`` below
 (dialect-neutral: ``Table.create(conn)``, ``Index.create(conn)``, or plain SQL that SQLite and
 PostgreSQL both accept, e.g. ``ALTER TABLE grms ADD COLUMN note TEXT``), register it as
-``STEPS[2] = _to_2``, regenerate db/schema*.sql with ``python scripts/dump_schema.py`` (keeping the
-version-1 files as db/schema-v1*.sql), and add a test that a version-1 database migrates.
+``STEPS[3] = _to_3``, regenerate db/schema*.sql with ``python scripts/dump_schema.py`` (keeping the
+version-2 files as db/schema-v2*.sql), and add a test that a version-2 database migrates.
 """
 from __future__ import annotations
 
 from typing import Callable
 
-from sqlalchemy import delete, insert
+from sqlalchemy import delete, event, insert, text
 from sqlalchemy.engine import Connection, Engine
 
 from . import models
 from .models import Base, Meta
 
-# version -> the step that brings a database from version-1 to version (none yet beyond 1)
-STEPS: dict[int, Callable[[Connection], None]] = {}
+# ------------------------------------------------------------------ views (version 2)
+
+# SQL views that make the atlas easy to query by hand (and browse with `grm-atlas serve`); they
+# read the tables and add nothing to them (docs/BROWSE.md documents their columns). The SQL is per
+# dialect: SQLite's JSON1 functions and PostgreSQL's json_agg, same columns, same meaning.
+VIEWS: dict[str, dict[str, str]] = {
+    "sqlite": {
+        "atlas_grms": """CREATE VIEW atlas_grms AS
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+  (SELECT json_group_array(json(r.cells)) FROM
+    (SELECT e."row" AS "row",
+       (SELECT json_group_array(c.expr) FROM
+         (SELECT e2.expr FROM matrix_entries e2 WHERE e2.grm_id = g.id AND e2."row" = e."row" ORDER BY e2.col) c) AS cells
+     FROM matrix_entries e WHERE e.grm_id = g.id AND e.col = 0 ORDER BY e."row") r) AS matrix_json,
+  (SELECT json_group_array(u.unit) FROM
+    (SELECT gu.unit FROM grm_units gu WHERE gu.grm_id = g.id ORDER BY gu.unit) u) AS units_json,
+  (SELECT count(*) FROM decompositions d WHERE d.grm_id = g.id) AS decompositions,
+  (SELECT count(*) FROM jump_overs j WHERE j.grm_id = g.id) AS jump_over_conditions,
+  json_extract(g.graph, '$.inputs') AS inputs_json,
+  g.graph AS graph_json
+FROM grms g""",
+        "atlas_jump_overs": """CREATE VIEW atlas_jump_overs AS
+SELECT g.key, g.dof, g.links, j.ordinal, j.joint, j.input,
+  (SELECT CAST(k.key AS INTEGER) FROM json_each(g.graph, '$.inputs') k WHERE k.value = j.input) AS input_column,
+  json_extract(j.data, '$.ratio') AS ratio,
+  json_extract(j.data, '$.condition') AS condition,
+  json_extract(j.data, '$.side_conditions') AS side_conditions_json,
+  json_extract(j.data, '$.later_joints') AS later_joints_json,
+  j.grm_id
+FROM jump_overs j JOIN grms g ON g.id = j.grm_id""",
+    },
+    "postgresql": {
+        "atlas_grms": """CREATE VIEW atlas_grms AS
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+  (SELECT json_agg(r.cells ORDER BY r."row")::text FROM
+    (SELECT e."row" AS "row", json_agg(e.expr ORDER BY e.col) AS cells
+     FROM matrix_entries e WHERE e.grm_id = g.id GROUP BY e."row") r) AS matrix_json,
+  (SELECT coalesce(json_agg(gu.unit ORDER BY gu.unit), '[]'::json)::text
+     FROM grm_units gu WHERE gu.grm_id = g.id) AS units_json,
+  (SELECT count(*) FROM decompositions d WHERE d.grm_id = g.id) AS decompositions,
+  (SELECT count(*) FROM jump_overs j WHERE j.grm_id = g.id) AS jump_over_conditions,
+  (g.graph::json -> 'inputs')::text AS inputs_json,
+  g.graph AS graph_json
+FROM grms g""",
+        "atlas_jump_overs": """CREATE VIEW atlas_jump_overs AS
+SELECT g.key, g.dof, g.links, j.ordinal, j.joint, j.input,
+  (SELECT (k.ord - 1)::integer FROM json_array_elements_text(g.graph::json -> 'inputs') WITH ORDINALITY AS k(v, ord)
+    WHERE k.v::integer = j.input) AS input_column,
+  j.data::json ->> 'ratio' AS ratio,
+  j.data::json ->> 'condition' AS condition,
+  (j.data::json -> 'side_conditions')::text AS side_conditions_json,
+  (j.data::json -> 'later_joints')::text AS later_joints_json,
+  j.grm_id
+FROM jump_overs j JOIN grms g ON g.id = j.grm_id""",
+    },
+}
+
+
+def _views_for(dialect_name: str) -> dict[str, str]:
+    return VIEWS.get(dialect_name, VIEWS["sqlite"])
+
+
+def create_views(conn: Connection) -> None:
+    for name, sql in _views_for(conn.dialect.name).items():
+        conn.execute(text(f"DROP VIEW IF EXISTS {name}"))
+        conn.execute(text(sql))
+
+
+@event.listens_for(Base.metadata, "before_drop")
+def _drop_views(target, connection, **kw) -> None:
+    """metadata.drop_all drops the views first (PostgreSQL refuses to drop a table a view reads)."""
+    for name in _views_for(connection.dialect.name):
+        connection.execute(text(f"DROP VIEW IF EXISTS {name}"))
+
+
+def _to_2(conn: Connection) -> None:
+    """Version 2 adds the views atlas_grms and atlas_jump_overs (no table changes)."""
+    create_views(conn)
+
+
+# version -> the step that brings a database from version-1 to version
+STEPS: dict[int, Callable[[Connection], None]] = {2: _to_2}
+
+# versions whose step adds only views: a reader of an older database needs none of them, so a
+# read open does not migrate across them (a read-only or shared atlas stays untouched)
+VIEW_ONLY_STEPS = frozenset({2})
+
+
+def read_needs_upgrade(current: int) -> bool:
+    """Whether a database at ``current`` must be migrated before the commands can read it."""
+    return any(v not in VIEW_ONLY_STEPS for v in range(current + 1, target_version() + 1))
 
 
 def target_version() -> int:
@@ -43,6 +136,7 @@ def upgrade(engine: Engine, current: int | None) -> int:
     if current is None:
         with engine.begin() as conn:
             Base.metadata.create_all(conn)
+            create_views(conn)
             _stamp(conn, target)
         return target
     for v in range(current + 1, target + 1):
@@ -73,6 +167,8 @@ def ddl(dialect_name: str = "sqlite") -> str:
         out.append(str(CreateTable(t).compile(dialect=dialect)).strip() + ";")
         for ix in sorted(t.indexes, key=lambda i: i.name):
             out.append(str(CreateIndex(ix).compile(dialect=dialect)).strip() + ";")
+    for sql in _views_for(dialect_name).values():
+        out.append(sql + ";")
     out.append(f"INSERT INTO meta (name, value) VALUES ('schema_version', '{target_version()}');")
     text = "\n\n".join(out) + "\n"
     return "\n".join(line.rstrip() for line in text.split("\n"))

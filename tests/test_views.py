@@ -1,0 +1,139 @@
+"""Schema version 2 (issue 15): the SQL views atlas_grms (one row per GRM, its matrix as JSON) and
+atlas_jump_overs (one row per jump-over condition, with joint, input and input column), the
+migration from version 1, and read opens that do not migrate (a read-only atlas stays untouched).
+On PostgreSQL too when ATLAS_TEST_PG_URL names a server (see .ci/postgres.sh)."""
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import uuid
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from sqlalchemy import inspect, text
+
+from atlas.cli import cli
+from atlas.store import atlas as A
+from atlas.store.db import open_store
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _records(db):
+    store = open_store(db)
+    try:
+        return [A.row_to_record(r) for r in A.query(store, A.Filters())]
+    finally:
+        store.close()
+
+
+@pytest.fixture(scope="module")
+def atlas9(tmp_path_factory):
+    db = str(tmp_path_factory.mktemp("views") / "a.sqlite")
+    r = CliRunner().invoke(cli, ["enumerate", "--dof", "3", "--max-links", "9", "--db", db, "--quiet"])
+    assert r.exit_code == 0, r.output
+    return db
+
+
+def check_views(conn, recs):
+    """The views agree with the records read through the ORM, GRM by GRM."""
+    by_key = {r.key: r for r in recs}
+    rows = conn.execute(text("SELECT key, dof, links, gear_pairs, jointed, jump_over, pattern, matrix_json, units_json,"
+                             " decompositions, jump_over_conditions, inputs_json, graph_json FROM atlas_grms")).all()
+    assert sorted(r[0] for r in rows) == sorted(by_key)
+    for key, dof, links, gears, jointed, jump, pattern, mat, units, ndec, njo, inputs, graph in rows:
+        rec = by_key[key]
+        assert (dof, links, gears, bool(jointed), bool(jump), pattern) == \
+            (rec.dof, rec.links, rec.gear_pairs, rec.jointed, rec.jump_over_capable, rec.pattern)
+        assert json.loads(mat) == rec.structure_matrix
+        assert json.loads(units) == sorted(rec.unit_names)
+        assert (ndec, njo) == (len(rec.decompositions), len(rec.jump_over))
+        assert json.loads(inputs) == rec.graph["inputs"] and json.loads(graph) == rec.graph
+    jo = conn.execute(text("SELECT key, ordinal, joint, input, input_column, ratio, condition, side_conditions_json,"
+                           " later_joints_json FROM atlas_jump_overs")).all()
+    want = [(r.key, i, j) for r in recs for i, j in enumerate(r.jump_over)]
+    assert len(jo) == len(want) > 0
+    got = {(k, o): rest for k, o, *rest in jo}
+    for key, i, j in want:
+        joint, inp, col, ratio, cond, side, later = got[(key, i)]
+        assert (joint, inp, ratio, cond) == (j["joint"], j["input"], j["ratio"], j["condition"])
+        assert col == by_key[key].graph["inputs"].index(inp)
+        assert json.loads(side) == j.get("side_conditions", []) and json.loads(later) == j["later_joints"]
+
+
+def test_views_on_a_new_atlas(atlas9):
+    recs = _records(atlas9)
+    store = open_store(atlas9)
+    with store.engine.connect() as conn:
+        assert set(inspect(conn).get_view_names()) == {"atlas_grms", "atlas_jump_overs"}
+        check_views(conn, recs)
+        # the views answer the common questions in plain SQL
+        n = conn.execute(text("SELECT count(*) FROM atlas_grms WHERE jump_over AND links = 9")).scalar()
+        assert n == 4
+        n = conn.execute(text("SELECT count(*) FROM atlas_grms g, json_each(g.units_json) u WHERE u.value = 'JU-3'")).scalar()
+        assert n == sum("JU-3" in r.unit_names for r in recs) > 0
+
+
+def _as_version_1(src: str, dst: Path) -> Path:
+    """A copy of an atlas as version 1 wrote it: the same tables, no views, stamped 1."""
+    con = sqlite3.connect(src)
+    out = sqlite3.connect(dst)
+    con.backup(out)
+    con.close()
+    out.executescript("DROP VIEW atlas_grms; DROP VIEW atlas_jump_overs;"
+                      "UPDATE meta SET value = '1' WHERE name = 'schema_version'; VACUUM;")
+    ref = sqlite3.connect(":memory:")
+    ref.executescript((REPO / "db" / "schema-v1.sql").read_text())
+    schema = lambda c: sorted(r for r in c.execute("SELECT type, name, tbl_name FROM sqlite_master"))  # noqa: E731
+    assert schema(out) == schema(ref)  # exactly the version-1 schema
+    out.close()
+    return dst
+
+
+def test_migration_from_version_1(atlas9, tmp_path):
+    recs = _records(atlas9)
+    v1 = _as_version_1(atlas9, tmp_path / "v1.sqlite")
+    before = v1.read_bytes()
+    # read commands read a version-1 atlas as it is: no write
+    r = CliRunner().invoke(cli, ["counts", "--db", str(v1), "--format", "json"])
+    assert r.exit_code == 0 and sum(x["total"] for x in json.loads(r.stdout)) == 49
+    ro = f"sqlite:///file:{v1}?mode=ro&uri=true"
+    r = CliRunner().invoke(cli, ["export", "--db", ro, "--format", "jsonl"])
+    assert r.exit_code == 0 and len(r.stdout.splitlines()) == 49
+    assert v1.read_bytes() == before
+    # a writing open migrates: views created, version 2, the rows untouched
+    store = open_store(str(v1), create=True)
+    with store.engine.connect() as conn:
+        assert conn.execute(text("SELECT value FROM meta WHERE name = 'schema_version'")).scalar() == "2"
+        check_views(conn, recs)
+    store.close()
+    assert [r.to_json() for r in _records(str(v1))] == [r.to_json() for r in recs]
+
+
+PG_URL = os.environ.get("ATLAS_TEST_PG_URL")
+
+
+@pytest.mark.skipif(not PG_URL, reason="needs a PostgreSQL server: set ATLAS_TEST_PG_URL (see .ci/postgres.sh)")
+def test_views_on_postgresql(atlas9):
+    import sqlalchemy
+    from sqlalchemy.engine import make_url
+
+    base = make_url(PG_URL)
+    name = f"atlas_views_{uuid.uuid4().hex[:10]}"
+    admin = sqlalchemy.create_engine(base, isolation_level="AUTOCOMMIT")
+    with admin.connect() as c:
+        c.exec_driver_sql(f'CREATE DATABASE "{name}"')
+    url = base.set(database=name).render_as_string(hide_password=False)
+    try:
+        recs = _records(atlas9)
+        store = open_store(url, create=True)
+        A.add_records(store, recs)
+        with store.engine.connect() as conn:
+            check_views(conn, recs)
+        store.close()
+    finally:
+        with admin.connect() as c:
+            c.exec_driver_sql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        admin.dispose()
