@@ -1,0 +1,57 @@
+"""`grm-atlas serve [--db URL] [--port P] [--host H]`: the atlas in Datasette, read-only."""
+from __future__ import annotations
+
+import click
+
+from ..model import GRMError
+from .atlas_cmd import db_option
+
+
+def _ro_url(path: str) -> str:
+    from urllib.parse import quote
+
+    return f"sqlite:///file:{quote(path)}?mode=ro&uri=true"
+
+
+@click.command("serve")
+@db_option
+@click.option("--port", type=click.IntRange(1, 65535), default=8001, show_default=True, help="TCP port.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to bind (the default answers this machine only).")
+def serve_command(db, port, host):
+    """Browse the atlas in Datasette (pip install 'grm-atlas[serve]'): tables and views with facets,
+    canned queries (pattern, unit, jump-over by size), a page per GRM at /-/grm/KEY. Read-only
+    (immutable mode); SQLite atlases only. Ctrl-C stops it."""
+    import os
+
+    from ..store import migrations
+    from ..store.db import _sqlite_target, describe_url, open_store, resolve_url
+
+    url = resolve_url(db)
+    path, _ = _sqlite_target(url)
+    if path is None:
+        raise GRMError(f"serve reads SQLite atlas files only (Datasette), not {describe_url(url)}: "
+                       f"export it or point --db at an SQLite file")
+    try:
+        import datasette  # noqa: F401
+        import uvicorn
+    except ImportError:
+        raise GRMError("serve needs Datasette: pip install 'grm-atlas[serve]'") from None
+    store = open_store(db)  # an atlas, not newer than this code
+    with store.engine.connect() as conn:
+        from sqlalchemy import text
+
+        version = int(conn.execute(text("SELECT value FROM meta WHERE name = 'schema_version'")).scalar())
+    store.close()
+    if version < migrations.target_version():  # the pages need the views: migrate once
+        open_store(db, create=True).close()
+        click.echo(f"grm-atlas: upgraded {path} to schema version {migrations.target_version()} (SQL views)", err=True)
+    from ..serve.app import build
+
+    path = os.path.abspath(path)
+    ds = build(path, _ro_url(path))
+    click.echo(f"grm-atlas: serving {path} read-only at http://{host}:{port}/ (Ctrl-C stops)", err=True)
+    uvicorn.run(ds.app(), host=host, port=port, log_level="warning", lifespan="on")
+
+
+COMMANDS = [serve_command]
