@@ -246,31 +246,73 @@ def _options(values, label) -> str:
     return "".join(opts)
 
 
+def _card_files(args) -> tuple[str, str]:
+    """(drawing SVG, data.js line) of one record: the costly part, run in the workers."""
+    from .draw import svg_text
+
+    rec, quick = args
+    return (svg_text(GRM.from_json(rec.graph), quick=quick),
+            json.dumps(card_data(rec), separators=(",", ":"), ensure_ascii=False))
+
+
+def _chunks(it, n):
+    chunk = []
+    for x in it:
+        chunk.append(x)
+        if len(chunk) == n:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
+
+
 def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict], title: str = "grm-atlas",
-                 progress: Callable[[int], None] | None = None, full_layout: bool = False) -> int:
+                 progress: Callable[[int], None] | None = None, full_layout: bool = False, jobs: int = 1) -> int:
     """Write DIR/index.html, DIR/data.js and DIR/svg/<key>.svg; returns the number of GRMs.
 
     Drawings use the quick layout (:func:`atlas.draw.layout` with ``quick=True``) unless
-    ``full_layout``; the data are written as they come, so memory holds one card at a time."""
-    from .draw import svg_text
-    from .units import _order, get
-
+    ``full_layout``; with ``jobs`` > 1 they are laid out by that many processes (the same bytes:
+    each drawing depends on its graph only). Records are consumed in chunks and written as they
+    come, so memory holds one chunk of cards at a time."""
     out = Path(out)
     (out / "svg").mkdir(parents=True, exist_ok=True)
     n, dofs, links, units = 0, set(), set(), set()
-    with open(out / "data.js", "w", encoding="utf-8") as data:
-        data.write('window.ATLAS_DATA = {"grms": [\n')
-        for rec in records:
-            (out / "svg" / f"{rec.key}.svg").write_text(svg_text(GRM.from_json(rec.graph), quick=not full_layout),
-                                                         encoding="utf-8")
-            data.write(("," if n else "") + json.dumps(card_data(rec), separators=(",", ":"), ensure_ascii=False) + "\n")
-            n += 1
-            dofs.add(rec.dof)
-            links.add(rec.links)
-            units.update(rec.unit_names)
-            if progress:
-                progress(1)
-        data.write("]};\n")
+    pool = None
+    if jobs > 1:
+        import multiprocessing
+
+        pool = multiprocessing.get_context("fork").Pool(jobs)
+    try:
+        with open(out / "data.js", "w", encoding="utf-8") as data:
+            data.write('window.ATLAS_DATA = {"grms": [\n')
+            for chunk in _chunks(records, 64):
+                args = [(rec, not full_layout) for rec in chunk]
+                files = pool.map(_card_files, args, chunksize=4) if pool else map(_card_files, args)
+                for rec, (svg, line) in zip(chunk, files):
+                    n = _write_card(out, data, rec, svg, line, n, dofs, links, units, progress)
+            data.write("]};\n")
+    finally:
+        if pool:
+            pool.close()
+            pool.join()
+    _write_page(out, n, counts, title, dofs, links, units)
+    return n
+
+
+def _write_card(out, data, rec, svg, line, n, dofs, links, units, progress) -> int:
+    (out / "svg" / f"{rec.key}.svg").write_text(svg, encoding="utf-8")
+    data.write(("," if n else "") + line + "\n")
+    dofs.add(rec.dof)
+    links.add(rec.links)
+    units.update(rec.unit_names)
+    if progress:
+        progress(1)
+    return n + 1
+
+
+def _write_page(out, n, counts, title, dofs, links, units) -> None:
+    from .units import _order, get
+
     rows = "".join(
         f"<tr><td>{r['dof']}</td><td>{r['links']}</td><td>{r['total']}</td><td>{r['disjointed']}</td>"
         f"<td>{r['jointed']}</td><td>{r['jump_over']}</td></tr>"
@@ -308,4 +350,3 @@ def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict], ti
 """
     (out / "index.html").write_text(page, encoding="utf-8")
     (out / "atlas.json").write_text(json.dumps({"count": n}) + "\n")
-    return n

@@ -205,3 +205,17 @@ def test_svg_text_matches_the_matplotlib_drawing():
     q = layout(g, quick=True)
     assert q == layout(g, quick=True) and set(q) == set(g.links)
     assert svg_text(g, quick=True) == svg_text(g, q)
+
+
+def test_report_jobs_and_filters_same_bytes(report, tmp_path):
+    """--jobs 2 writes the same files as --jobs 1; a filtered report holds just those GRMs."""
+    _, db = report
+    trees = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"j{jobs}"
+        r = CliRunner().invoke(cli, ["report", "--out", str(out), "--db", db, "--links", "9", "--jobs", jobs, "--quiet"])
+        assert r.exit_code == 0, r.output
+        trees.append({p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()})
+    assert trees[0] == trees[1]
+    assert len([p for p in trees[0] if p.suffix == ".svg"]) == 43
+    assert [g["k"] for g in _data(tmp_path / "j1")] == [g["key"] for g in _cli_json(["list", "--db", db, "--links", "9", "--format", "json"])]

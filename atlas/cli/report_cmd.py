@@ -1,6 +1,7 @@
 """`grm-atlas report --out DIR [filters]`: a static HTML atlas to browse."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -8,21 +9,22 @@ import click
 from ..report import write_report
 from ..store import atlas as A
 from ..store.db import open_store
-from .atlas_cmd import db_option, filter_options, make_filters, progress_bar, quiet_option
+from .atlas_cmd import db_option, filter_options, make_filters, quiet_option
 
 
 @click.command("report")
-@click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="Folder to write index.html and svg/ into.")
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="Folder to write index.html, data.js and svg/ into.")
 @click.option("--full-layout", is_flag=True, help="Draw with draw's full layout search (~8x slower) instead of the quick one.")
+@click.option("--jobs", "-j", type=click.IntRange(min=1, max=256), default=1, show_default=True,
+              help="Processes laying out the drawings (the output does not depend on it).")
 @filter_options
 @db_option
 @quiet_option
-def report_command(out, full_layout, dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, quiet):
+def report_command(out, full_layout, jobs, dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, quiet):
     """Write a self-contained HTML atlas (counts, cards loaded as you scroll, filters, pattern
     search, sorting, downloads, one anchor per GRM: index.html#KEY)."""
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_store(db)
-    recs = [A.row_to_record(r) for r in A.query(store, f)]
     counts = A.counts(store)
     try:
         Path(out).mkdir(parents=True, exist_ok=True)
@@ -30,8 +32,12 @@ def report_command(out, full_layout, dof, links, max_links, unit, jointed, jump_
         from ..model import GRMError
 
         raise GRMError(f"cannot create --out folder {out}: {exc.strerror}") from None
-    with progress_bar(len(recs), quiet, "drawing") as bar:
-        n = write_report(Path(out), recs, counts, progress=bar.update, full_layout=full_layout)
+    recs = (A.row_to_record(r) for r in A.query(store, f))  # streamed: the atlas is never all in memory
+    if quiet:
+        n = write_report(Path(out), recs, counts, full_layout=full_layout, jobs=jobs)
+    else:
+        with click.progressbar(recs, label="drawing", file=sys.stderr, show_pos=True) as bar:
+            n = write_report(Path(out), bar, counts, full_layout=full_layout, jobs=jobs)
     click.echo(f"wrote {n} GRMs to {Path(out) / 'index.html'}")
 
 
