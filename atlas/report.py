@@ -30,7 +30,7 @@ def entry_mathml(text: str) -> str:
     """Presentation MathML of one matrix entry (entries repeat a lot across an atlas: cached)."""
     body = mathml(parse(text), printer="presentation")
     body = _SUB.sub(r"\1<mo>,</mo>", body)  # e_{k,j}
-    return body.replace("&InvisibleTimes;", "&#8290;")
+    return body.replace("&InvisibleTimes;", "&#8290;").replace("<mo>-</mo>", "<mo>&#8722;</mo>")  # a minus sign
 
 
 def matrix_mathml(rows: list[list[str]]) -> str:
@@ -201,6 +201,7 @@ function openHash(){
   var el = document.getElementById(key);
   el.classList.add('target');
   el.scrollIntoView({block: 'start'});
+  window.scrollBy(0, -($('filters').offsetHeight + 8));  // clear of the sticky filter bar
 }
 function exportText(kind){
   var rows = shown.map(function(g){

@@ -6,7 +6,7 @@ writes; then open the page in headless Chromium and measure the time to the load
 until the first cards are on screen, console errors, and whether the pattern search finds as
 many GRMs as `grm-atlas list --pattern` for three patterns.
 
-    python scripts/report_bench.py [--dof 3] [--max-links 12] [--keep DIR]
+    python scripts/report_bench.py [--dof 3] [--max-links 12] [--jobs J] [--keep DIR]
 
 Prints a table and one JSON line with every figure. The targets of issue 15 are: at most 60 s and
 60 MB for 3 DOF up to 12 links, page open in under 3 s, no console errors, equal counts. The
@@ -86,6 +86,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dof", default="3")
     ap.add_argument("--max-links", type=int, default=12)
+    ap.add_argument("--jobs", type=int, default=1, help="report --jobs (layout processes).")
     ap.add_argument("--keep", default=None, help="Write the atlas and the report here (kept).")
     a = ap.parse_args(argv)
     work = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="report-bench-"))
@@ -98,18 +99,18 @@ def main(argv=None) -> int:
         base = run(["counts", "--db", db])
         if out.exists():
             shutil.rmtree(out)
-        wall, cpu, rss, stdout = run(["report", "--out", str(out), "--db", db, "--quiet"])
+        wall, cpu, rss, stdout = run(["report", "--out", str(out), "--db", db, "--quiet", "--jobs", str(a.jobs)])
         n = json.loads((out / "atlas.json").read_text())["count"]
         size = tree_size(out)
         counts = {p: len(json.loads(run(["list", "--db", db, "--pattern", p, "--format", "json"])[3])) for p in PATTERNS}
-        res = {"dof": a.dof, "max_links": a.max_links, "grms": n, "report_wall_s": round(wall, 2), "report_cpu_s": round(cpu, 2),
+        res = {"dof": a.dof, "max_links": a.max_links, "jobs": a.jobs, "grms": n, "report_wall_s": round(wall, 2), "report_cpu_s": round(cpu, 2),
                "report_peak_rss_mib": round(rss, 1), "counts_peak_rss_mib": round(base[2], 1), "counts_wall_s": round(base[0], 2),
                "output_mib": round(size / 2**20, 1), "svg_files": len(list((out / "svg").glob("*.svg"))),
                "data_js_mib": round((out / "data.js").stat().st_size / 2**20, 2), "pattern_counts_cli": counts,
                "nproc": os.cpu_count(), "load_average": [round(x, 2) for x in os.getloadavg()]}
         if shutil.which("chromedriver") and (shutil.which("chromium") or shutil.which("chromium-browser")):
             res.update(browser(out / "index.html", counts))
-        print(f"report of {n} GRMs ({a.dof} DOF, <= {a.max_links} links): {res['report_wall_s']} s wall, "
+        print(f"report --jobs {a.jobs} of {n} GRMs ({a.dof} DOF, <= {a.max_links} links): {res['report_wall_s']} s wall, "
               f"{res['report_cpu_s']} s CPU, peak RSS {res['report_peak_rss_mib']} MiB (counts: {res['counts_peak_rss_mib']} MiB), "
               f"output {res['output_mib']} MiB ({res['svg_files']} SVG files, data.js {res['data_js_mib']} MiB)")
         if "open_s" in res:

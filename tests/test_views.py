@@ -137,3 +137,24 @@ def test_views_on_postgresql(atlas9):
         with admin.connect() as c:
             c.exec_driver_sql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
         admin.dispose()
+
+
+def test_example_sql_of_browse_md_runs(atlas9):
+    """Every ```sql block of docs/BROWSE.md runs on an atlas and returns rows."""
+    import re
+
+    from atlas.serve.plugin import prepare_connection
+
+    blocks = re.findall(r"```sql\n(.*?)```", (REPO / "docs" / "BROWSE.md").read_text(), re.S)
+    assert len(blocks) >= 6
+    store = open_store(atlas9)
+    store.close()
+    con = sqlite3.connect(f"file:{atlas9}?mode=ro", uri=True)
+    prepare_connection(con)
+    from atlas.canonical import analyse, canonicalize
+    from atlas.model import load_example
+
+    assert canonicalize(analyse(load_example("fig3"))).key == "e94d14ddb22100e3da463e03"  # the key the page names
+    for sql in blocks:
+        assert con.execute(sql).fetchall(), sql
+    con.close()
