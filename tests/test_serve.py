@@ -87,6 +87,10 @@ def test_serve_over_http(server):
     base, db = server
     rows = _rows(base, "/atlas/atlas_grms")
     assert len(rows) == 49 and {r["dof"] for r in rows} == {3}
+    md = json.loads(_get(base + "/-/metadata.json")[1])
+    assert md["title"].startswith("grm-atlas") and set(md["databases"]["atlas"]["queries"]) >= {"pattern", "unit", "jump_over_by_size"}
+    status, page = _get(base + "/atlas/atlas_grms")
+    assert status == 200 and "The structure matrix A as JSON rows" in page  # column descriptions shown
     status, body = _get(base + "/atlas/atlas_grms.json?_facet=links")
     table = json.loads(body)
     facets = table["facet_results"]
