@@ -88,7 +88,7 @@ def grm_count(db) -> int:
 
 def assert_opens_and_verifies(db) -> int:
     """The interrupted database opens, is intact, holds whole GRMs only, and passes verify."""
-    store = open_store(str(db))  # a read open: schema version 1, nothing to migrate
+    store = open_store(str(db))  # a read open at the current schema version: nothing to migrate
     store.close()
     assert sql(db, "PRAGMA integrity_check") == [("ok",)]
     n = grm_count(db)
