@@ -344,20 +344,37 @@ EXPORT = Schema([
 ], sort_keys=True)
 
 
+# atlas.interchange.FORMATS, named here so that loading this module does not load networkx
+# (tests/test_interchange.py checks that the two agree)
+GRAPH_FORMATS = ("graphml", "gml", "dot", "graph6")
+
+
 @click.command("export")
 @filter_options
 @db_option
-@format_option(default="json")
+@format_option(default="json", after=GRAPH_FORMATS)
 @fields_option(EXPORT)
 def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, fmt, fields):
-    """Export GRMs (graph in canonical numbering, structure matrix, decompositions, jump-over)."""
+    """Export GRMs (graph in canonical numbering, structure matrix, decompositions, jump-over).
+
+    graphml, gml, dot and graph6 write the underlying graphs instead of records (docs/BROWSE.md)."""
     from ..store import atlas as A
     from ..store.db import open_store
 
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
-    cols = EXPORT.select(fields)
     store = open_store(db)
-    n = write_records((export_object(A.row_to_record(r)) for r in A.query(store, f)), cols, fmt)
+    if fmt in GRAPH_FORMATS:
+        import json
+
+        from ..interchange import write as write_graphs
+        from ..model import GRM
+
+        if fields:
+            raise GRMError(f"--fields goes with the record formats, not --format {fmt}")
+        n = write_graphs(fmt, ((row.key, GRM.from_json(json.loads(row.graph))) for row in A.query(store, f)), sys.stdout)
+        sys.stdout.flush()
+    else:
+        n = write_records((export_object(A.row_to_record(r)) for r in A.query(store, f)), EXPORT.select(fields), fmt)
     if f.limit is not None and n == f.limit:  # silent otherwise: the output is the data
         click.echo(f"exported {count_note(store, f, n)}", err=True)
 

@@ -34,7 +34,12 @@ LAZY: dict[str, tuple[str, str]] = {
                "Export GRMs (graph in canonical numbering, structure matrix, decompositions, jump-over)."),
     "list": ("atlas.cli.atlas_cmd:list_command", "List GRMs of the atlas that pass the filters."),
     "report": ("atlas.cli.report_cmd:report_command",
-               "Write a self-contained HTML atlas (counts, one card per GRM, filters and search)."),
+               "Write a self-contained HTML atlas (counts, cards loaded as you scroll, filters, pattern "
+               "search, sorting, downloads, one anchor per GRM: index.html#KEY)."),
+    "serve": ("atlas.cli.serve_cmd:serve_command",
+              "Browse the atlas in Datasette (pip install 'grm-atlas[serve]'): tables and views with facets, "
+              "canned queries (pattern, unit, jump-over by size), a page per GRM at /-/grm/KEY. Read-only "
+              "(immutable mode); SQLite atlases only. Ctrl-C stops it."),
     "show": ("atlas.cli.atlas_cmd:show_command",
              "One GRM by key (a unique prefix is enough): graph, decompositions, A (and LaTeX), jump-over."),
     "units": ("atlas.cli.units_cmd:units_command",

@@ -98,9 +98,10 @@ class Selection(list):
         self.sort_keys = sort_keys
 
 
-def format_option(default: str = "table", extra: Sequence[str] = ()):
-    """``--format``: the record formats, after any of the command's own (``extra``, e.g. 'text')."""
-    choices = list(extra) + list(FORMATS)
+def format_option(default: str = "table", extra: Sequence[str] = (), after: Sequence[str] = ()):
+    """``--format``: the record formats, after any of the command's own (``extra``, e.g. 'text')
+    and before formats that are not records (``after``, e.g. export's graph formats)."""
+    choices = list(extra) + list(FORMATS) + list(after)
     return click.option(
         "--format", "fmt", type=click.Choice(choices), default=default, show_default=True,
         help="Output format: the record formats have the same columns; json for scripts.",
