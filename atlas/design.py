@@ -44,38 +44,87 @@ def match_record(rec: GRMRecord, pat: Pattern) -> Match | None:
     if rec.dof != pat.dof:
         return None
     rows = rec.structure_matrix
-    n = rec.dof
     jos = {(j["joint"] - 1, rec.graph["inputs"].index(j["input"])) for j in rec.jump_over}
-    # an entry's possible states: '0' structural, 'x' non-zero, '0?' can be made zero
-    states = [["0" if rows[r][c] == "0" else ("x0" if (r, c) in jos else "x") for c in range(n)] for r in range(n)]
+    lazy = _Lazy(lambda: sympy.Matrix([[parse(x) for x in row] for row in rows]), rec.graph["inputs"])
     best = None
-    A = None
-    full: dict = {}
-    for perm in pat.assignments(states, _fits):
-        need = [(r, perm[pc]) for pc in range(n) for r in range(n) if pat.rows[r][pc] == "0" and rows[r][perm[pc]] != "0"]
+    for perm in pat.assignments(_states(rows, jos), _fits):
+        need = _needed(rows, perm, pat)
         if best is not None and len(need) >= len(best.conditions):
             continue
-        if not need:
-            m = Match(rec, tuple(rec.graph["inputs"][perm[i]] for i in range(n)), ())
-            return m
-        if A is None:
-            A = sympy.Matrix([[parse(x) for x in row] for row in rows])
-            full = {(j.joint - 1, j.column): j for j in find_jump_overs(A, rec.graph["inputs"])}
-        conds = [full[rc] for rc in need if rc in full]
-        if len(conds) != len(need):
+        conds = _conditions(lazy, need, perm, pat)
+        if conds is None:
             continue
-        if len({c.ratio for c in conds}) != len(conds):
-            continue
-        M = impose(A, conds)
-        if any(M[r, c] != 0 for r, c in need):
-            continue
-        if not all(_nonzero(M[r, perm[pc]]) for pc in range(n) for r in range(n) if pat.rows[r][pc] == "x"):
-            continue
-        # one condition was verified non-singular by the jump-over analysis; several together are checked here
-        if len(conds) > 1 and not _nonzero(M.det(method="berkowitz")):
-            continue
-        best = Match(rec, tuple(rec.graph["inputs"][perm[i]] for i in range(n)), tuple(conds))
+        best = Match(rec, tuple(rec.graph["inputs"][perm[i]] for i in range(rec.dof)), conds)
+        if not conds:
+            return best
     return best
+
+
+def realisations(A: sympy.Matrix, inputs, pat: Pattern) -> list[tuple[tuple[int, ...], tuple[JumpOver, ...]]]:
+    """Every column assignment ``perm`` (pattern column i -> matrix column perm[i]) by which ``A``
+    realises ``pat``, with the jump-over conditions it needs, by the same rules as match_record."""
+    if A.rows != pat.dof:
+        return []
+    rows = [["0" if A[r, c] == 0 else "x" for c in range(A.cols)] for r in range(A.rows)]
+    lazy = _Lazy(lambda: A, list(inputs))
+    jos = set(lazy.full())
+    out = []
+    for perm in pat.assignments(_states(rows, jos), _fits):
+        conds = _conditions(lazy, _needed(rows, perm, pat), perm, pat)
+        if conds is not None:
+            out.append((perm, conds))
+    return out
+
+
+class _Lazy:
+    """The symbolic matrix and its jump-over records, computed only when a condition is needed."""
+
+    def __init__(self, make, inputs):
+        self._make, self.inputs, self._A, self._full = make, inputs, None, None
+
+    def A(self) -> sympy.Matrix:
+        if self._A is None:
+            self._A = self._make()
+        return self._A
+
+    def full(self) -> dict:
+        if self._full is None:
+            self._full = {(j.joint - 1, j.column): j for j in find_jump_overs(self.A(), self.inputs)}
+        return self._full
+
+
+def _states(rows, jos) -> list[list[str]]:
+    """An entry's possible states: '0' structural, 'x' non-zero, 'x0' can be made zero."""
+    n = len(rows)
+    return [["0" if rows[r][c] == "0" else ("x0" if (r, c) in jos else "x") for c in range(n)] for r in range(n)]
+
+
+def _needed(rows, perm, pat) -> list[tuple[int, int]]:
+    n = len(rows)
+    return [(r, perm[pc]) for pc in range(n) for r in range(n) if pat.rows[r][pc] == "0" and rows[r][perm[pc]] != "0"]
+
+
+def _conditions(lazy: _Lazy, need, perm, pat) -> tuple[JumpOver, ...] | None:
+    """The conditions that make the ``need`` entries vanish with every 'x' still non-zero (and, for
+    several conditions, A non-singular), or None."""
+    if not need:
+        return ()
+    n = len(perm)
+    full = lazy.full()
+    conds = [full[rc] for rc in need if rc in full]
+    if len(conds) != len(need):
+        return None
+    if len({c.ratio for c in conds}) != len(conds):
+        return None
+    M = impose(lazy.A(), conds)
+    if any(M[r, c] != 0 for r, c in need):
+        return None
+    if not all(_nonzero(M[r, perm[pc]]) for pc in range(n) for r in range(n) if pat.rows[r][pc] == "x"):
+        return None
+    # one condition was verified non-singular by the jump-over analysis; several together are checked here
+    if len(conds) > 1 and not _nonzero(M.det(method="berkowitz")):
+        return None
+    return tuple(conds)
 
 
 def _fits(p: str, state: str) -> bool:

@@ -47,4 +47,4 @@ def register(module_names):
             cli.add_command(obj)
 
 
-register(["units_cmd", "analyze_cmd", "atlas_cmd", "design_cmd", "draw_cmd", "report_cmd"])
+register(["units_cmd", "analyze_cmd", "atlas_cmd", "design_cmd", "draw_cmd", "report_cmd", "gears_cmd"])

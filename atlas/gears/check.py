@@ -1,0 +1,136 @@
+"""The exact check of a gear-train design, independent of the solver that found it.
+
+Every returned design passes all of these, in exact rational arithmetic; the structure matrix goes
+through :func:`atlas.jumpover.evaluate`, the evaluation `grm-atlas evaluate` uses.
+"""
+from __future__ import annotations
+
+from fractions import Fraction
+
+import sympy
+
+from ..exprs import parse
+from ..jumpover import _ev, condition_holds, evaluate
+from ..kinematics import det_numeric
+from ..model import GRMError
+from .model import RING_MIN_DIFF, SCALE, Design, Train, geometry_ok
+
+CHECKS = (
+    "teeth_in_bounds", "kinds_follow_geometry", "signs_follow_kinds", "ring_clearance", "centre_distances",
+    "shared_gears", "required_zeros", "conditions_hold", "side_conditions", "nonzero_entries", "det_nonzero", "gains", "gain_rank",
+)
+
+
+def _side_holds(text: str, ratios) -> bool:
+    """A side condition 'lhs != rhs' at exact ratios."""
+    lhs, rhs = text.split("!=")
+    p = {k: Fraction(v) for k, v in ratios.items()}
+    try:
+        return _ev(parse(lhs.strip()), p) != _ev(parse(rhs.strip()), p)
+    except ZeroDivisionError:
+        return False
+
+
+def check_design(train: Train, A: sympy.Matrix, spec, opts, d: Design) -> dict[str, bool]:
+    """Name -> passed, for every check of docs/GEARS.md; fills ``d.matrix`` with the exact A."""
+    lo, hi = opts.teeth
+    out = {}
+    pds = d.pairs
+    gears_teeth = [g.teeth for g in d.gears]
+    out["teeth_in_bounds"] = all(lo <= n <= hi for pd in pds for n in pd.teeth) and all(lo <= n <= hi for n in gears_teeth) and all(
+        0 <= pd.idlers <= opts.max_idlers for pd in pds
+    )
+    # one geometry per group, and parallelism transitive across groups
+    bevel = []
+    ok = True
+    for g in train.groups:
+        kinds = {pds[i].kind == "bevel" for i in g.pairs}
+        ok &= len(kinds) == 1
+        bevel.append(kinds.pop())
+    out["kinds_follow_geometry"] = bool(ok and geometry_ok(train, tuple(bevel)) and all(
+        pd.idlers == 0 for pd in pds if pd.kind == "bevel"))
+    sgn = True
+    for pd in pds:
+        if pd.kind == "external":
+            sgn &= pd.sign == (-1) ** (pd.idlers + 1)
+        elif pd.kind == "internal":
+            sgn &= pd.sign == (-1) ** pd.idlers
+        sgn &= pd.sign in (-1, 1)
+    out["signs_follow_kinds"] = sgn
+    ring = True
+    for pd in pds:
+        if pd.kind == "internal":
+            nj, nk = pd.teeth
+            big, small = (nj, nk) if pd.ring == pd.pair.j else (nk, nj)
+            ring &= pd.ring in pd.pair.links and big - small >= RING_MIN_DIFF
+        else:
+            ring &= pd.ring is None
+    out["ring_clearance"] = ring
+    cd = True
+    for g in train.groups:
+        free = {pds[i].centre_distance for i in g.pairs if pds[i].kind != "bevel" and pds[i].idlers == 0}
+        cd &= len(free) <= 1
+    out["centre_distances"] = cd
+    out["shared_gears"] = _shared_ok(train, d)
+    ratios = d.ratios()
+    try:
+        M = evaluate(A, ratios)
+    except GRMError:
+        out.update({k: False for k in CHECKS if k not in out})
+        d.matrix = None
+        return out
+    d.matrix = M
+    out["required_zeros"] = all(M[jo.joint - 1][jo.column] == 0 for jo in spec.zeros)
+    out["conditions_hold"] = all(condition_holds(jo, ratios) for jo in spec.zeros)
+    out["side_conditions"] = all(_side_holds(s, ratios) for jo in spec.zeros for s in jo.side_conditions)
+    out["nonzero_entries"] = all(M[r][c] != 0 for r, c in spec.nonzero)
+    out["det_nonzero"] = det_numeric(M) != 0
+    gains = True
+    worst = Fraction(0)
+    for r, c, v in spec.gains:
+        err = abs(M[r][c] - v) / abs(v)
+        worst = max(worst, err)
+        gains &= err <= opts.gain_tolerance
+    out["gains"] = bool(gains)
+    # ranked in parts per million rounded up (d.gain_error, from the solver); reported exactly
+    d.gain_error_exact = worst
+    out["gain_rank"] = (worst * SCALE).__ceil__() == d.gain_error * SCALE
+    return out
+
+
+def _shared_ok(train: Train, d: Design) -> bool:
+    pds = d.pairs
+    seen = set()
+    teeth_of_end = {}
+    for pd in pds:
+        teeth_of_end[2 * pd.pair.index] = pd.teeth[0]
+        teeth_of_end[2 * pd.pair.index + 1] = pd.teeth[1]
+    for g in d.gears:
+        ends = [train.ends[e] for e in g.ends]
+        if seen & set(g.ends):
+            return False
+        seen |= set(g.ends)
+        if len({e.link for e in ends}) != 1 or ends[0].link != g.link or len({e.axis for e in ends}) != 1:
+            return False
+        if any(teeth_of_end[e.index] != g.teeth for e in ends):
+            return False
+        kinds = [pds[e.pair].kind for e in ends]
+        if len(ends) == 1:
+            continue
+        if len({k == "bevel" for k in kinds}) != 1:
+            return False  # one gear is spur or bevel
+        if kinds[0] == "bevel":
+            # one pitch cone at 90 degrees: equal partner teeth; two coaxial partners from opposite sides
+            if len({teeth_of_end[e.index ^ 1] for e in ends}) != 1:
+                return False
+            by_group: dict[int, list] = {}
+            for e in ends:
+                by_group.setdefault(train.pairs[e.pair].group, []).append(pds[e.pair].sign)
+            for signs in by_group.values():
+                if len(signs) > 2 or (len(signs) == 2 and signs[0] == signs[1]):
+                    return False
+        else:
+            rings = {pds[e.pair].ring == g.link for e in ends}
+            if len(rings) != 1:
+                return False  # external-toothed in all meshes, or a ring in all
+    return seen == set(range(len(train.ends)))

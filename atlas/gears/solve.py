@@ -1,0 +1,575 @@
+"""The search for gear trains (docs/GEARS.md): an integer model for OR-Tools CP-SAT per admissible
+geometry (each group spur or bevel), solved level by level of the ranking.
+
+Variables: teeth per gear end, sharing booleans per pair of ends one gear may serve, per pair its
+kind, idlers and sign. The required zeros, the wanted gains and the non-zero requirements are
+polynomials in the ratios ``e_k_j = s N_k / N_j`` taken from the jump-over analysis and the
+symbolic structure matrix; each is multiplied by the denominators ``N_j`` so that it becomes a
+polynomial in the teeth (products as CP-SAT multiplication equalities).
+
+Ranking: one integer objective that orders designs lexicographically (gain error in parts per
+million rounded up, idlers, distinct gears, total teeth). Level by level: the smallest objective
+value any geometry reaches, then EVERY solution at that value (every variable of the model is a
+function of the design, so solutions and designs correspond one to one), sorted by a total order
+and re-checked exactly (atlas.gears.check); then the next value. One worker and a fixed seed:
+the output does not depend on the machine.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Sequence
+
+import sympy
+from ortools.sat.python import cp_model
+
+from ..jumpover import JumpOver, _natural, _nonmonomial_factors, _Prepared
+from ..model import GRMError
+from .model import (SCALE, DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, DEFAULT_TEETH, RING_MIN_DIFF, Design, Gear, PairDesign, Train,
+                    geometry_ok)
+
+INT_LIMIT = 2**62
+SOLVE_SECONDS = 5.0  # per model and solve; a model not settled in time is reported, never guessed
+UNSETTLED = "unsettled"
+MAX_LEVEL_SOLUTIONS = 20000
+MAX_LEVELS = 500
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What the structure matrix must meet, in matrix columns (0-based rows and columns)."""
+
+    zeros: tuple[JumpOver, ...]  # entries made zero by their jump-over condition's factor
+    nonzero: tuple[tuple[int, int], ...]  # entries that must stay non-zero
+    gains: tuple[tuple[int, int, Fraction], ...] = ()
+    columns: tuple[int, ...] = ()  # pattern column -> input link (for the report)
+
+
+@dataclass(frozen=True)
+class Options:
+    teeth: tuple[int, int] = DEFAULT_TEETH
+    max_idlers: int = DEFAULT_MAX_IDLERS
+    share: str = "auto"  # auto | none
+    forced: tuple[tuple[int, tuple[int, ...]], ...] = ()  # (link, partners): one gear for these
+    gain_tolerance: Fraction = Fraction(0)
+    limit: int = DEFAULT_LIMIT
+    geometry: tuple[tuple[int, bool], ...] = ()  # (group index, bevel?) fixed by --spur / --bevel
+
+
+@dataclass
+class Found:
+    design: Design
+    spec: Spec
+
+
+@dataclass
+class Result:
+    found: list[Found]
+    total: int  # designs seen and checked valid
+    exhausted: bool  # True: total is the exact number of designs within the bounds
+    discarded: int = 0  # solver solutions that failed the exact check
+    notes: list[str] = field(default_factory=list)
+    arrangements: int = 0  # models (column assignment x geometry x sharing)
+    unsettled: int = 0  # models the solver could not settle in time (their designs are missing)
+
+
+def _set_partitions(items: list[int]):
+    """Every partition of ``items`` into blocks, in a fixed order (singletons first)."""
+    if not items:
+        yield []
+        return
+    first, rest = items[0], items[1:]
+    for part in _set_partitions(rest):
+        yield [[first]] + part
+        for i in range(len(part)):
+            yield part[:i] + [[first] + part[i]] + part[i + 1:]
+
+
+def sharings(train: Train, bevel: tuple[bool, ...], opts: Options):
+    """Every admissible assignment of gear ends to gears (a list of blocks of end indices): one
+    gear serves ends of one link on one axis, of one geometry; a bevel gear meshes at most two
+    partners of one group; ``--share none`` keeps one gear per end unless forced."""
+    forced = []
+    for link, partners in opts.forced:
+        forced.append({e.index for e in train.ends_of(link) if e.partner in partners})
+    families: dict[tuple, list[int]] = {}
+    for e in train.ends:
+        families.setdefault((e.link, e.axis), []).append(e.index)
+    choices = []
+    for key, es in sorted(families.items(), key=lambda t: t[1][0]):
+        opts_here = []
+        for part in _set_partitions(es):
+            if _block_ok(train, bevel, part, forced, opts.share):
+                opts_here.append([tuple(sorted(b)) for b in part])
+        choices.append(opts_here)
+    for combo in itertools.product(*choices):
+        yield sorted(b for fam in combo for b in fam)
+
+
+def _block_ok(train, bevel, part, forced, share) -> bool:
+    for f in forced:
+        hit = [b for b in part if set(b) & f]
+        if hit and not f <= set(hit[0]):
+            return False
+    for b in part:
+        if len(b) == 1:
+            continue
+        if share == "none" and not any(set(b) <= f for f in forced):
+            return False
+        geo = {bevel[train.pairs[train.ends[e].pair].group] for e in b}
+        if len(geo) != 1:
+            return False  # one gear is spur or bevel
+        if geo == {True}:
+            per_group: dict[int, int] = {}
+            for e in b:
+                g = train.pairs[train.ends[e].pair].group
+                per_group[g] = per_group.get(g, 0) + 1
+            if max(per_group.values()) > 2:
+                return False  # a bevel gear has two sides
+    return True
+
+
+class _Model:
+    """The CP-SAT model of one geometry (group index -> bevel?), one sharing and one Spec."""
+
+    def __init__(self, train: Train, prep: _Prepared, spec: Spec, opts: Options, bevel: tuple[bool, ...], blocks):
+        self.train, self.prep, self.spec, self.opts, self.bevel = train, prep, spec, opts, bevel
+        self.blocks = [tuple(b) for b in blocks]
+        self.block_of = {e: i for i, b in enumerate(self.blocks) for e in b}
+        lo, hi = opts.teeth
+        self.lo, self.hi = lo, hi
+        m = self.m = cp_model.CpModel()
+        T = train
+        self.G = [m.NewIntVar(lo, hi, f"G{i}") for i in range(len(self.blocks))]
+        self.N = [self.G[self.block_of[e.index]] for e in T.ends]
+        self._prods: dict[tuple[int, ...], cp_model.IntVar] = {}
+        # a spur gear is external-toothed in all its meshes or a ring in all of them
+        self.ringb = [m.NewBoolVar(f"ring{i}") for i in range(len(self.blocks))]
+        self.ext, self.int_, self.idl, self.pos, self.cd, self.zero = [], [], [], [], [], []
+        K = opts.max_idlers
+        for p in T.pairs:
+            b = bevel[p.group]
+            ext = m.NewBoolVar(f"ext{p.index}")
+            inn = m.NewBoolVar(f"int{p.index}")
+            pos = m.NewBoolVar(f"pos{p.index}")  # s = +1
+            rj, rk = self.ringb[self.block_of[2 * p.index]], self.ringb[self.block_of[2 * p.index + 1]]
+            Nj, Nk = self.N[2 * p.index], self.N[2 * p.index + 1]
+            cd = m.NewIntVar(0, 2 * hi, f"cd{p.index}")
+            z = m.NewBoolVar(f"zero{p.index}")
+            if b:
+                m.Add(ext == 0)
+                m.Add(inn == 0)
+                m.Add(rj == 0)
+                m.Add(rk == 0)
+                idl = m.NewConstant(0)
+                m.Add(cd == 0)
+                m.Add(z == 0)
+            else:
+                m.Add(ext + inn == 1)
+                idl = m.NewIntVar(0, K, f"idl{p.index}")
+                half = m.NewIntVar(0, K // 2, f"half{p.index}")
+                odd = m.NewBoolVar(f"odd{p.index}")
+                m.Add(idl == 2 * half + odd)
+                # each idler flips s: external s = -(-1)^m, internal s = (-1)^m
+                m.AddBoolXOr([inn, odd, pos.Not()])
+                m.Add(rj + rk == inn)
+                m.Add(Nj >= Nk + RING_MIN_DIFF).OnlyEnforceIf(rj)
+                m.Add(Nk >= Nj + RING_MIN_DIFF).OnlyEnforceIf(rk)
+                m.Add(cd == Nj + Nk).OnlyEnforceIf(ext)
+                m.Add(cd == Nj - Nk).OnlyEnforceIf(rj)
+                m.Add(cd == Nk - Nj).OnlyEnforceIf(rk)
+                m.Add(idl == 0).OnlyEnforceIf(z)
+                m.Add(idl >= 1).OnlyEnforceIf(z.Not())
+            self.ext.append(ext)
+            self.int_.append(inn)
+            self.idl.append(idl)
+            self.pos.append(pos)
+            self.cd.append(cd)
+            self.zero.append(z)
+        for i, blk in enumerate(self.blocks):
+            if all(bevel[T.pairs[T.ends[e].pair].group] for e in blk):
+                m.Add(self.ringb[i] == 0)
+        # one module per group: idler-free spur pairs share the centre distance
+        for g in T.groups:
+            if bevel[g.index]:
+                continue
+            for a, b in itertools.combinations(g.pairs, 2):
+                m.Add(self.cd[a] == self.cd[b]).OnlyEnforceIf([self.zero[a], self.zero[b]])
+        # shared bevel gears: one pitch cone (shaft angle 90 degrees), so equal partner teeth;
+        # two coaxial partners (one group) are meshed from opposite sides: opposite signs
+        for blk in self.blocks:
+            if len(blk) < 2 or not bevel[T.pairs[T.ends[blk[0]].pair].group]:
+                continue
+            for a, b in itertools.combinations(blk, 2):
+                m.Add(self.N[a ^ 1] == self.N[b ^ 1])
+                pa, pb = T.ends[a].pair, T.ends[b].pair
+                if T.pairs[pa].group == T.pairs[pb].group:
+                    m.Add(self.pos[pa] != self.pos[pb])
+        # ---- the structure matrix requirements
+        for jo in spec.zeros:
+            self._require(jo.factor, zero=True)
+        nz = list(prep.den_factors)
+        for r, c in spec.nonzero:
+            nz.extend(_nonmonomial_factors(prep.nd[r, c][0]))
+        for f in dict.fromkeys(nz):
+            self._require(f, zero=False)
+        gain_err = []
+        tol = math.ceil(opts.gain_tolerance * SCALE)
+        for r, c, v in spec.gains:
+            num, den = prep.nd[r, c]
+            (P, bP), (Q, bQ) = self._cleared_quotient(num, den)
+            a, b = v.numerator, v.denominator
+            diff = b * P - a * Q
+            if tol == 0:
+                self._add(diff == 0)
+                continue
+            E = m.NewIntVar(0, tol, f"E{r}_{c}")
+            bound = self._check(abs(a) * bQ)
+            dabs = m.NewIntVar(0, self._check(abs(b) * bP + abs(a) * bQ), f"d{r}_{c}")
+            m.AddAbsEquality(dabs, diff)
+            qabs = m.NewIntVar(1, bound, f"q{r}_{c}")
+            m.AddAbsEquality(qabs, a * Q)
+            eq = m.NewIntVar(0, self._check(tol * bound), f"eq{r}_{c}")
+            m.AddMultiplicationEquality(eq, [E, qabs])
+            # E = ceil(SCALE * |A - V| / |V|) exactly, so that E is a function of the design
+            m.Add(eq >= SCALE * dabs)
+            m.Add(eq - qabs + 1 <= SCALE * dabs)
+            gain_err.append(E)
+        self.n_gears = len(self.blocks)
+        w_gears, w_idlers, w_gain = weights(T, opts)
+        obj = sum(self.G) + w_idlers * sum(self.idl) + w_gears * self.n_gears
+        if gain_err:
+            Emax = m.NewIntVar(0, tol, "Emax")
+            m.AddMaxEquality(Emax, gain_err)
+            obj = obj + w_gain * Emax
+            self.E = Emax
+        else:
+            self.E = None
+        if w_gain * (tol + 1) > INT_LIMIT:
+            raise GRMError("the ranking objective is too large for the integer model: narrow --teeth")
+        self.obj = obj
+
+    @staticmethod
+    def _check(bound: int) -> int:
+        if bound > INT_LIMIT:
+            raise GRMError("the conditions are too large for the integer model: narrow --teeth")
+        return max(bound, 1)
+
+    def _add(self, c) -> None:
+        if isinstance(c, bool):
+            if not c:
+                self.m.AddBoolOr([])  # a constant that cannot meet the requirement
+            return
+        self.m.Add(c)
+
+    def _prod(self, idxs: tuple[int, ...]):
+        if len(idxs) == 1:
+            return self.G[idxs[0]]
+        v = self._prods.get(idxs)
+        if v is None:
+            ub = self.hi ** len(idxs)
+            if ub > INT_LIMIT:
+                raise GRMError(f"a product of {len(idxs)} tooth numbers up to {self.hi} is too large for the integer model: narrow --teeth")
+            head = self._prod(idxs[:-1])
+            v = self.m.NewIntVar(self.lo ** len(idxs), ub, "prod" + "_".join(map(str, idxs)))
+            self.m.AddMultiplicationEquality(v, [head, self.G[idxs[-1]]])
+            self._prods[idxs] = v
+        return v
+
+    # -- polynomials in the ratios as polynomials in the teeth of this sharing
+
+    def _teeth_form(self, expr: sympy.Expr) -> tuple[sympy.Expr, sympy.Expr]:
+        """expr with e_k_j -> s_p * g_(gear of k) / g_(gear of j), as numerator/denominator."""
+        sub = {}
+        for p in self.train.pairs:
+            gj = sympy.Symbol(f"g{self.block_of[2 * p.index]}", positive=True)
+            gk = sympy.Symbol(f"g{self.block_of[2 * p.index + 1]}", positive=True)
+            sub[sympy.Symbol(p.ratio)] = sympy.Symbol(f"s{p.index}") * gk / gj
+        names = {s.name for s in expr.free_symbols}
+        unknown = sorted(names - {p.ratio for p in self.train.pairs}, key=_natural)
+        if unknown:
+            raise GRMError(f"{unknown[0]} is not a gear ratio of this GRM")
+        n, d = sympy.fraction(sympy.together(expr.xreplace(sub)))
+        return sympy.expand(n), sympy.expand(d)
+
+    def _linear(self, polys: Sequence[sympy.Expr]) -> list[tuple[object, int]]:
+        """CP-SAT expressions for polynomials in g_i and s_p (s_p^2 = 1), after dividing all of
+        them by their common monomial content in the teeth (teeth are positive)."""
+        gs = sorted({s for P in polys for s in P.free_symbols if s.name.startswith("g")}, key=lambda s: int(s.name[1:]))
+        ss = sorted({s for P in polys for s in P.free_symbols if s.name.startswith("s")}, key=lambda s: int(s.name[1:]))
+        gens = gs + ss or [sympy.Symbol("g_unused")]
+        Ps = [sympy.Poly(P, *gens, domain="QQ") for P in polys]
+        content = [min((mon[i] for P in Ps for mon, c in P.terms() if c != 0), default=0) for i in range(len(gs))]
+        L = math.lcm(*[int(sympy.Rational(c).q) for P in Ps for _, c in P.terms()] or [1])
+        out = []
+        for P in Ps:
+            acc: dict[tuple, int] = {}
+            for mon, co in P.terms():
+                g_exp = tuple(mon[i] - content[i] for i in range(len(gs)))
+                s_par = tuple(mon[len(gs) + i] % 2 for i in range(len(ss)))
+                acc[g_exp, s_par] = acc.get((g_exp, s_par), 0) + int(sympy.Rational(co) * L)
+            expr, bound = 0, 0
+            for (g_exp, s_par), co in sorted(acc.items()):
+                if co == 0:
+                    continue
+                idxs = tuple(int(gs[i].name[1:]) for i, k in enumerate(g_exp) for _ in range(k))
+                signs = [self.pos[int(ss[i].name[1:])].Not() for i, k in enumerate(s_par) if k]
+                term, ub = self._term(idxs, signs)
+                expr = expr + co * term
+                bound += abs(co) * ub
+            out.append((expr, self._check(bound)))
+        return out
+
+    def _term(self, idxs, signs):
+        if not idxs:
+            mag, ub = 1, 1
+        else:
+            mag, ub = self._prod(idxs), self.hi ** len(idxs)
+        if not signs:
+            return mag, ub
+        m = self.m
+        neg = m.NewBoolVar("neg")
+        m.AddBoolXOr(signs + [neg.Not()])  # neg: an odd number of the signs are -1
+        t = m.NewIntVar(-ub, ub, "term")
+        m.Add(t == mag).OnlyEnforceIf(neg.Not())
+        m.Add(t == -mag).OnlyEnforceIf(neg)
+        return t, ub
+
+    def _require(self, f: sympy.Expr, zero: bool) -> None:
+        n, _d = self._teeth_form(f)
+        (x, _b), = self._linear([n])
+        self._add(x == 0 if zero else x != 0)
+
+    def _cleared_quotient(self, num, den):
+        n1, d1 = self._teeth_form(num)
+        n2, d2 = self._teeth_form(den)
+        return self._linear([sympy.expand(n1 * d2), sympy.expand(d1 * n2)])
+
+    # -- solving
+
+    def _solver(self, enumerate_all: bool = False) -> cp_model.CpSolver:
+        s = cp_model.CpSolver()
+        s.parameters.num_workers = 1
+        s.parameters.random_seed = 1
+        s.parameters.max_time_in_seconds = SOLVE_SECONDS
+        # the products of teeth need the stronger relaxation: level 1 leaves some models unsettled
+        # after minutes that level 2 settles in a tenth of a second
+        s.parameters.linearization_level = 2
+        if enumerate_all:
+            s.parameters.enumerate_all_solutions = True
+        return s
+
+    def minimum(self, at_least: int, at_most: int | None = None):
+        """The smallest objective value in [at_least, at_most]: an int, None when there is none,
+        or UNSETTLED when the solver runs out of time."""
+        m = self.m.clone()
+        m.Add(self.obj >= at_least)
+        if at_most is not None:
+            m.Add(self.obj <= at_most)
+        m.Minimize(self.obj)
+        s = self._solver()
+        st = s.Solve(m)
+        if st == cp_model.OPTIMAL:
+            return int(round(s.ObjectiveValue()))
+        if st == cp_model.INFEASIBLE:
+            return None
+        return UNSETTLED
+
+    def level(self, value: int):
+        """Every design at this objective value (UNSETTLED when the solver runs out of time)."""
+        m = self.m.clone()
+        m.Add(self.obj == value)
+        s = self._solver(enumerate_all=True)
+        cb = _Collect(self)
+        st = s.Solve(m, cb)
+        if cb.overflow:
+            raise GRMError(f"more than {MAX_LEVEL_SOLUTIONS} designs tie at one rank: narrow --teeth or add --gain")
+        if st == cp_model.OPTIMAL or st == cp_model.INFEASIBLE:
+            return cb.designs
+        return UNSETTLED
+
+    def design_of(self, value) -> Design:
+        T = self.train
+        G = [int(value(v)) for v in self.G]
+        N = [G[self.block_of[e.index]] for e in T.ends]
+        ring = [bool(value(v)) for v in self.ringb]
+        pairs = []
+        for p in T.pairs:
+            Nj, Nk = N[2 * p.index], N[2 * p.index + 1]
+            if self.bevel[p.group]:
+                kind = "bevel"
+            else:
+                kind = "external" if value(self.ext[p.index]) else "internal"
+            rl = None
+            if kind == "internal":
+                rl = p.j if ring[self.block_of[2 * p.index]] else p.k
+            pairs.append(PairDesign(p, (Nj, Nk), kind, int(value(self.idl[p.index])), 1 if value(self.pos[p.index]) else -1, rl))
+        gears = tuple(Gear(T.ends[b[0]].link, G[i], b) for i, b in enumerate(self.blocks))
+        E = Fraction(int(value(self.E)), SCALE) if self.E is not None else Fraction(0)
+        return Design(tuple(pairs), gears, gain_error=E)
+
+
+def weights(train: Train, opts: Options) -> tuple[int, int, int]:
+    """Weights that make one integer objective order (gain error, idlers, gears, teeth)."""
+    n_ends = len(train.ends)
+    w_gears = n_ends * opts.teeth[1] + 1
+    w_idlers = w_gears * (n_ends + 1)
+    w_gain = w_idlers * (len(train.pairs) * opts.max_idlers + 1)
+    return w_gears, w_idlers, w_gain
+
+
+class _Collect(cp_model.CpSolverSolutionCallback):
+    def __init__(self, model: _Model):
+        super().__init__()
+        self.model, self.designs, self.overflow = model, [], False
+
+    def on_solution_callback(self):
+        if len(self.designs) >= MAX_LEVEL_SOLUTIONS:
+            self.overflow = True
+            self.StopSearch()
+            return
+        self.designs.append(self.model.design_of(self.Value))
+
+
+# --------------------------------------------------------------------------- what to meet
+
+
+def specs_for_pattern(A: sympy.Matrix, inputs, pat) -> list[Spec]:
+    """One Spec per column assignment by which ``A`` can realise the pattern (atlas.design)."""
+    from ..design import realisations
+
+    out = []
+    n = A.rows
+    for perm, conds in realisations(A, inputs, pat):
+        nonzero = tuple((r, perm[pc]) for pc in range(n) for r in range(n) if pat.rows[r][pc] == "x")
+        out.append(Spec(tuple(conds), nonzero, (), tuple(inputs[perm[i]] for i in range(n))))
+    return out
+
+
+def spec_for_jump_overs(A: sympy.Matrix, inputs, wanted: Sequence[tuple[int, int]]) -> Spec:
+    """The Spec for ``--jump-over JOINT:INPUT`` items: each entry made zero by its jump-over
+    condition, its later joints still driven."""
+    from ..jumpover import find_jump_overs
+
+    jos = {(j.joint, j.input): j for j in find_jump_overs(A, inputs)}
+    conds = []
+    for joint, inp in wanted:
+        if inp not in inputs:
+            raise GRMError(f"--jump-over {joint}:{inp}: link {inp} is not an input (inputs: {', '.join(map(str, inputs))})")
+        if not 1 <= joint <= A.rows:
+            raise GRMError(f"--jump-over {joint}:{inp}: joint must be 1..{A.rows}")
+        jo = jos.get((joint, inp))
+        if jo is None:
+            have = ", ".join(f"{j}:{i}" for j, i in sorted(jos)) or "none"
+            raise GRMError(f"--jump-over {joint}:{inp}: entry A[{joint}, input {inp}] cannot be made zero by a jump-over (this GRM has: {have})")
+        conds.append(jo)
+    if len({c.ratio for c in conds}) != len(conds):
+        raise GRMError("--jump-over: two conditions are solved for the same ratio; they cannot be imposed together")
+    zeros = {(c.joint - 1, c.column) for c in conds}
+    nonzero = tuple(sorted({(r - 1, c.column) for c in conds for r in c.later_joints} - zeros))
+    return Spec(tuple(conds), nonzero, (), tuple(inputs))
+
+
+# --------------------------------------------------------------------------- the search
+
+
+def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) -> Result:
+    """The best ``opts.limit`` designs meeting any of ``specs``, ranked, each checked exactly.
+
+    Best first over the models (spec x geometry x sharing): a model not yet solved is known only
+    by a lower bound (its gears at the fewest teeth, no idlers); a rank is enumerated once no
+    unsolved model could reach below it."""
+    from .check import check_design
+
+    prep = _Prepared(A)
+    geoms = [b for b in itertools.product((False, True), repeat=len(train.groups))
+             if geometry_ok(train, b) and all(b[g] == bv for g, bv in opts.geometry)]
+    if not geoms:
+        raise GRMError("no geometry meets --spur/--bevel: parallel axes make an intersecting pair parallel")
+    w_gears, _wi, _wg = weights(train, opts)
+    cands = []  # (spec, geometry, blocks)
+    for spec in specs:
+        for b in geoms:
+            for blocks in sharings(train, b, opts):
+                cands.append((spec, b, blocks))
+    if not cands:
+        raise GRMError("no arrangement of gears meets the --share request")
+    lower = [len(bl) * (w_gears + opts.teeth[0]) for _s, _b, bl in cands]
+    built: dict[int, _Model] = {}
+    exact: dict[int, int | None] = {}  # model -> its next objective value (None: no more)
+    floor = {i: 0 for i in range(len(cands))}  # unsolved: objective >= floor
+    found: list[Found] = []
+    seen = set()
+    discarded = levels = 0
+    notes = []
+
+    def model(i):
+        if i not in built:
+            spec, b, blocks = cands[i]
+            built[i] = _Model(train, prep, spec, opts, b, blocks)
+        return built[i]
+
+    unsettled = 0
+
+    def drop(i):
+        nonlocal unsettled
+        unsettled += 1
+        exact.pop(i, None)
+        floor.pop(i, None)
+
+    while len(found) < opts.limit:
+        # settle every pending model that could reach the best exact value (or below it)
+        while True:
+            best = min((v for v in exact.values() if v is not None), default=None)
+            pend = [(max(lower[i], floor[i]), i) for i in floor]
+            if not pend:
+                break
+            lb, i = min(pend)
+            if best is not None and lb > best:
+                break
+            r = model(i).minimum(floor[i], best)
+            if r == UNSETTLED:
+                drop(i)
+            elif r is None and best is not None:
+                floor[i] = best + 1  # nothing up to the best: still pending above it
+            else:
+                del floor[i]
+                exact[i] = r
+        v = min((x for x in exact.values() if x is not None), default=None)
+        if v is None:
+            break
+        levels += 1
+        if levels > MAX_LEVELS:
+            notes.append(f"stopped after {MAX_LEVELS} ranks of designs that failed the exact check")
+            break
+        batch = []
+        for i in [i for i, x in exact.items() if x == v]:
+            designs = built[i].level(v)
+            if designs == UNSETTLED:
+                drop(i)
+                continue
+            for d in designs:
+                key = d.sort_key()
+                if key not in seen:  # the same design through another column assignment
+                    seen.add(key)
+                    batch.append((key, d, cands[i][0]))
+            del exact[i]
+            floor[i] = v + 1
+        batch.sort(key=lambda t: t[0])
+        for _key, d, spec in batch:
+            d.checks = check_design(train, A, spec, opts, d)
+            if all(d.checks.values()):
+                found.append(Found(d, spec))
+            else:
+                discarded += 1
+    if unsettled:
+        notes.append(f"{unsettled} of {len(cands)} gear arrangements were not settled within {SOLVE_SECONDS:g} s each; "
+                     "their designs are not listed")
+    # exhausted: every model is settled with nothing left
+    exhausted = not floor and all(x is None for x in exact.values()) and not unsettled
+    shown = found[: opts.limit]
+    for r, f in enumerate(shown, 1):
+        f.design.rank = r
+    return Result(shown, len(found), exhausted, discarded, notes, len(cands), unsettled)
