@@ -10,7 +10,7 @@ import click
 from ..canonical import analyse
 from ..exprs import parse_number
 from ..gears.model import DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, MAX_IDLERS, MAX_LIMIT, fr, parse_teeth, train_of
-from ..gears.solve import Options, search, spec_for_jump_overs, specs_for_pattern
+from ..gears.solve import Options, diagnose, search, spec_for_jump_overs, specs_for_pattern
 from ..kinematics import check_solvable, tsai_matrix
 from ..model import GRMError, example_names
 from ..pattern import parse_pattern
@@ -162,10 +162,14 @@ def gears_command(target, example, pattern, jump_over, teeth, max_idlers, share,
             raise GRMError(f"--gain {r + 1},{inputs[c]}={fr(v)}: entry A[{r + 1}, input {inputs[c]}] is {A[r, c]} for every gear train")
     res = search(train, A, specs, opts)
     if not res.found:
-        raise GRMError(_why_none(opts, gains_t, res))
+        if res.discarded:
+            raise GRMError(f"no design passed the exact check ({res.discarded} solver designs failed it)")
+        raise GRMError(diagnose(train, A, specs, opts))
     count = f"{len(res.found)} of {res.total}" if res.exhausted else f"{len(res.found)} of at least {res.total}"
     for n in res.notes:
         click.echo(f"grm-atlas: note: {n}", err=True)
+    # models a solver could not settle leave the count a lower bound
+
     if fmt == "json":
         emit_json({
             "target": label,
@@ -174,22 +178,13 @@ def gears_command(target, example, pattern, jump_over, teeth, max_idlers, share,
             "options": {"teeth": list(opts.teeth), "max_idlers": max_idlers, "share": mode,
                         "forced_shares": [[l, list(p)] for l, p in forced], "gain_tolerance": fr(tol)},
             "groups": [{"carrier": g.carrier, "axes": list(g.axes), "pairs": [list(train.pairs[i].links) for i in g.pairs]} for g in train.groups],
-            "count": {"shown": len(res.found), "at_least": res.total, "exact": res.exhausted},
+            "count": {"shown": len(res.found), "at_least": res.total, "exact": res.exhausted,
+                      "arrangements": res.arrangements, "unsettled_arrangements": res.unsettled},
             "designs": [dict(f.design.to_json(train), columns=list(f.spec.columns),
                              conditions=[jo.condition for jo in f.spec.zeros]) for f in res.found],
         })
         return
     _print_text(label, grm, train, what, specs, opts, res, count)
-
-
-def _why_none(opts, gains, res) -> str:
-    lo, hi = opts.teeth
-    base = f"teeth {lo}-{hi}, at most {opts.max_idlers} idlers per pair, sharing {opts.share}"
-    if res.discarded:
-        return f"no design passed the exact check ({res.discarded} solver designs failed it) within {base}"
-    if gains:
-        return f"no design within {base} meets the wanted gains" + (" exactly" if opts.gain_tolerance == 0 else f" within relative error {fr(opts.gain_tolerance)}")
-    return f"no design within {base} meets the conditions with the centre distances, ring clearance and shared gears required"
 
 
 def _print_text(label, grm, train, what, specs, opts, res, count):
@@ -207,7 +202,7 @@ def _print_text(label, grm, train, what, specs, opts, res, count):
         click.echo("")
         head = f"#{d.rank}  {d.idlers} idler{'s' if d.idlers != 1 else ''}, {len(d.gears)} gears, {d.total_teeth} teeth"
         if f.spec.gains:
-            head += f", gain error {float(d.gain_error_exact):.6g}"
+            head += f", gain error {fr(d.gain_error)}" + (f" (~{float(d.gain_error):.3g})" if d.gain_error else "")
         if len(specs) > 1:
             head += f", columns {list(f.spec.columns)}"
         click.echo(head)

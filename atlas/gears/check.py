@@ -13,7 +13,7 @@ from ..exprs import parse
 from ..jumpover import _ev, condition_holds, evaluate
 from ..kinematics import det_numeric
 from ..model import GRMError
-from .model import RING_MIN_DIFF, SCALE, Design, Train, geometry_ok
+from .model import RING_MIN_DIFF, Design, Train, geometry_ok
 
 CHECKS = (
     "teeth_in_bounds", "kinds_follow_geometry", "signs_follow_kinds", "ring_clearance", "centre_distances",
@@ -92,9 +92,8 @@ def check_design(train: Train, A: sympy.Matrix, spec, opts, d: Design) -> dict[s
         worst = max(worst, err)
         gains &= err <= opts.gain_tolerance
     out["gains"] = bool(gains)
-    # ranked in parts per million rounded up (d.gain_error, from the solver); reported exactly
-    d.gain_error_exact = worst
-    out["gain_rank"] = (worst * SCALE).__ceil__() == d.gain_error * SCALE
+    d.gain_error = worst
+    out["gain_rank"] = d.gains_inexact == sum(1 for r, c, v in spec.gains if M[r][c] != v)
     return out
 
 

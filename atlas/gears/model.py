@@ -23,7 +23,6 @@ MAX_TEETH = 1000
 RING_MIN_DIFF = 12  # ring teeth - pinion teeth, 20-degree full-depth internal mesh, no tip interference
 DEFAULT_MAX_IDLERS = 2
 MAX_IDLERS = 6
-SCALE = 10**6  # gain errors are ranked in parts per million, rounded up
 DEFAULT_LIMIT = 10
 MAX_LIMIT = 1000
 
@@ -205,8 +204,8 @@ class Gear:
 class Design:
     pairs: tuple[PairDesign, ...]
     gears: tuple[Gear, ...]
-    gain_error: Fraction = Fraction(0)  # largest relative gain error, ppm rounded up (the rank)
-    gain_error_exact: Fraction = Fraction(0)
+    gains_inexact: int = 0  # wanted gains met only within the tolerance (the first rank key)
+    gain_error: Fraction = Fraction(0)  # largest relative error of the wanted gains, exact
     matrix: list | None = None  # exact numeric A (rows joints, columns inputs)
     checks: dict | None = None
     rank: int = 0
@@ -225,7 +224,8 @@ class Design:
     def sort_key(self):
         """The ranking (gain error, idlers, distinct gears, total teeth), then a total order."""
         detail = tuple((KINDS.index(p.kind), p.idlers, p.teeth, p.sign) for p in self.pairs)
-        return (self.gain_error, self.idlers, len(self.gears), self.total_teeth, detail, tuple(g.ends for g in self.gears))
+        return (self.gains_inexact, self.idlers, len(self.gears), self.total_teeth, self.gain_error, detail,
+                tuple(g.ends for g in self.gears))
 
     def shared(self, train: Train) -> list[Gear]:
         return [g for g in self.gears if len(g.ends) > 1]
@@ -247,6 +247,7 @@ class Design:
             "idlers": self.idlers,
             "distinct_gears": len(self.gears),
             "total_teeth": self.total_teeth,
-            "gain_error": fr(self.gain_error_exact),
+            "gain_error": fr(self.gain_error),
+            "gains_inexact": self.gains_inexact,
             "checks": dict(self.checks or {}),
         }

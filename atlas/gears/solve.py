@@ -7,8 +7,9 @@ polynomials in the ratios ``e_k_j = s N_k / N_j`` taken from the jump-over analy
 symbolic structure matrix; each is multiplied by the denominators ``N_j`` so that it becomes a
 polynomial in the teeth (products as CP-SAT multiplication equalities).
 
-Ranking: one integer objective that orders designs lexicographically (gain error in parts per
-million rounded up, idlers, distinct gears, total teeth). Level by level: the smallest objective
+Ranking: one integer objective that orders designs lexicographically (wanted gains not met
+exactly, idlers, distinct gears, total teeth); designs equal in all four are ordered by their exact
+gain error, then by a total order of their numbers. Level by level: the smallest objective
 value any geometry reaches, then EVERY solution at that value (every variable of the model is a
 function of the design, so solutions and designs correspond one to one), sorted by a total order
 and re-checked exactly (atlas.gears.check); then the next value. One worker and a fixed seed:
@@ -27,7 +28,7 @@ from ortools.sat.python import cp_model
 
 from ..jumpover import JumpOver, _natural, _nonmonomial_factors, _Prepared
 from ..model import GRMError
-from .model import (SCALE, DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, DEFAULT_TEETH, RING_MIN_DIFF, Design, Gear, PairDesign, Train,
+from .model import (DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, DEFAULT_TEETH, RING_MIN_DIFF, Design, Gear, PairDesign, Train,
                     geometry_ok)
 
 INT_LIMIT = 2**62
@@ -215,39 +216,35 @@ class _Model:
             nz.extend(_nonmonomial_factors(prep.nd[r, c][0]))
         for f in dict.fromkeys(nz):
             self._require(f, zero=False)
-        gain_err = []
-        tol = math.ceil(opts.gain_tolerance * SCALE)
+        inexact = []
+        tol = opts.gain_tolerance
         for r, c, v in spec.gains:
             num, den = prep.nd[r, c]
             (P, bP), (Q, bQ) = self._cleared_quotient(num, den)
             a, b = v.numerator, v.denominator
-            diff = b * P - a * Q
+            diff = b * P - a * Q  # A - V = diff / (b Q)
             if tol == 0:
                 self._add(diff == 0)
                 continue
-            E = m.NewIntVar(0, tol, f"E{r}_{c}")
-            bound = self._check(abs(a) * bQ)
-            dabs = m.NewIntVar(0, self._check(abs(b) * bP + abs(a) * bQ), f"d{r}_{c}")
+            # |A - V| <= tol |V|  <=>  tol.q * |diff| <= tol.p * |a Q|: linear in the products
+            ub_d, ub_q = self._check(abs(b) * bP + abs(a) * bQ), self._check(abs(a) * bQ)
+            dabs = m.NewIntVar(0, ub_d, f"d{r}_{c}")
             m.AddAbsEquality(dabs, diff)
-            qabs = m.NewIntVar(1, bound, f"q{r}_{c}")
+            qabs = m.NewIntVar(1, ub_q, f"q{r}_{c}")
             m.AddAbsEquality(qabs, a * Q)
-            eq = m.NewIntVar(0, self._check(tol * bound), f"eq{r}_{c}")
-            m.AddMultiplicationEquality(eq, [E, qabs])
-            # E = ceil(SCALE * |A - V| / |V|) exactly, so that E is a function of the design
-            m.Add(eq >= SCALE * dabs)
-            m.Add(eq - qabs + 1 <= SCALE * dabs)
-            gain_err.append(E)
+            self._check(tol.denominator * ub_d + tol.numerator * ub_q)
+            m.Add(tol.denominator * dabs <= tol.numerator * qabs)
+            x = m.NewBoolVar(f"inexact{r}_{c}")
+            m.Add(dabs == 0).OnlyEnforceIf(x.Not())
+            m.Add(dabs >= 1).OnlyEnforceIf(x)
+            inexact.append(x)
         self.n_gears = len(self.blocks)
         w_gears, w_idlers, w_gain = weights(T, opts)
         obj = sum(self.G) + w_idlers * sum(self.idl) + w_gears * self.n_gears
-        if gain_err:
-            Emax = m.NewIntVar(0, tol, "Emax")
-            m.AddMaxEquality(Emax, gain_err)
-            obj = obj + w_gain * Emax
-            self.E = Emax
-        else:
-            self.E = None
-        if w_gain * (tol + 1) > INT_LIMIT:
+        self.inexact = inexact
+        if inexact:
+            obj = obj + w_gain * sum(inexact)
+        if w_gain * (len(inexact) + 1) > INT_LIMIT:
             raise GRMError("the ranking objective is too large for the integer model: narrow --teeth")
         self.obj = obj
 
@@ -407,8 +404,7 @@ class _Model:
                 rl = p.j if ring[self.block_of[2 * p.index]] else p.k
             pairs.append(PairDesign(p, (Nj, Nk), kind, int(value(self.idl[p.index])), 1 if value(self.pos[p.index]) else -1, rl))
         gears = tuple(Gear(T.ends[b[0]].link, G[i], b) for i, b in enumerate(self.blocks))
-        E = Fraction(int(value(self.E)), SCALE) if self.E is not None else Fraction(0)
-        return Design(tuple(pairs), gears, gain_error=E)
+        return Design(tuple(pairs), gears, gains_inexact=sum(int(value(x)) for x in self.inexact))
 
 
 def weights(train: Train, opts: Options) -> tuple[int, int, int]:
@@ -557,13 +553,12 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) 
                     batch.append((key, d, cands[i][0]))
             del exact[i]
             floor[i] = v + 1
-        batch.sort(key=lambda t: t[0])
         for _key, d, spec in batch:
-            d.checks = check_design(train, A, spec, opts, d)
-            if all(d.checks.values()):
-                found.append(Found(d, spec))
-            else:
-                discarded += 1
+            d.checks = check_design(train, A, spec, opts, d)  # also sets the exact gain error
+        good = [(d, spec) for _k, d, spec in batch if all(d.checks.values())]
+        discarded += len(batch) - len(good)
+        good.sort(key=lambda t: t[0].sort_key())
+        found.extend(Found(d, spec) for d, spec in good)
     if unsettled:
         notes.append(f"{unsettled} of {len(cands)} gear arrangements were not settled within {SOLVE_SECONDS:g} s each; "
                      "their designs are not listed")
@@ -573,3 +568,43 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) 
     for r, f in enumerate(shown, 1):
         f.design.rank = r
     return Result(shown, len(found), exhausted, discarded, notes, len(cands), unsettled)
+
+
+def diagnose(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) -> str:
+    """Why no design exists: the first constraint (in a fixed order) whose relaxation, together
+    with the ones before it, gives a design."""
+    import dataclasses
+
+    from .model import MAX_IDLERS, MAX_TEETH
+
+    lo, hi = opts.teeth
+    # bounds first (the numbers a user tunes), then the explicit choices
+    steps = []
+    if opts.max_idlers < MAX_IDLERS:
+        steps.append((f"at most {opts.max_idlers} idlers per pair", "max_idlers", MAX_IDLERS))
+    wide = (min(lo, DEFAULT_TEETH[0]), min(MAX_TEETH, max(2 * hi, 200)))
+    if wide != (lo, hi):
+        steps.append((f"teeth {lo}-{hi}", "teeth", wide))
+    if opts.share != "auto" or opts.forced:
+        steps.append(("the --share request", "share", None))
+    if opts.geometry:
+        steps.append(("the geometry given by --spur/--bevel", "geometry", ()))
+    if any(s.gains for s in specs):
+        exact = "exactly" if opts.gain_tolerance == 0 else f"within relative error {opts.gain_tolerance}"
+        steps.append((f"the wanted gains cannot be met {exact}", "gains", None))
+    cur_specs, cur = list(specs), opts
+    for text, what, value in steps:
+        if what == "gains":
+            cur_specs = [dataclasses.replace(s, gains=()) for s in cur_specs]
+        elif what == "share":
+            cur = dataclasses.replace(cur, share="auto", forced=())
+        else:
+            cur = dataclasses.replace(cur, **{what: value})
+        cur = dataclasses.replace(cur, limit=1)
+        try:
+            if search(train, A, cur_specs, cur).found:
+                return f"no design within the bounds: the first constraint that fails is {text} (relaxing it gives designs)"
+        except GRMError:
+            continue
+    return (f"no design with teeth {lo}-{hi}: the conditions, centre distances, ring clearance ({RING_MIN_DIFF} teeth) "
+            "and shared-gear rules cannot all be met")
