@@ -149,6 +149,14 @@ def test_fig3_paper_solution_needs_an_idler():
     # without idlers the shared centre distance and Eq. (39) exclude each other
     r = invoke("gears", "--example", "fig3", "--pattern", FIG3_PATTERN, *PAPER_FIG3, "--max-idlers", "0")
     assert_one_line_error(r, "idlers")
+    # ... unless a ring may have 102 teeth: N7'(1 + r) = N9'|1 - r| with r = N8/N7' = N3/N9' = 2
+    out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN, *PAPER_FIG3, "--max-idlers", "0",
+                     "--teeth", "17-102", "--limit", "1")
+    pairs = {tuple(p["pair"]): p for p in out["designs"][0]["pairs"]}
+    assert pairs[(7, 8)]["teeth"] == [17, 34] and pairs[(7, 8)]["kind"] == "external"
+    assert pairs[(9, 3)]["teeth"] == [51, 102] and pairs[(9, 3)]["kind"] == "internal" and pairs[(9, 3)]["ring"] == 3
+    check_independently(load_example("fig3"), str(FIG / "fig3.json"), out["designs"][0], zeros=[(1, 1)],
+                        nonzero=[(0, 0), (0, 1), (0, 2), (1, 2), (2, 1)], teeth=(17, 102), max_idlers=0)
 
 
 def test_fig1_jump_over():

@@ -32,7 +32,9 @@ from .model import (DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, DEFAULT_TEETH, RING_MIN_D
                     geometry_ok)
 
 INT_LIMIT = 2**62
-SOLVE_SECONDS = 5.0  # per model and solve; a model not settled in time is reported, never guessed
+# CP-SAT's deterministic work limit per solve (about seconds on a current core): unlike a wall-clock
+# limit it gives the same answer under any load; a model not settled within it is reported
+SOLVE_WORK = 5.0
 UNSETTLED = "unsettled"
 MAX_LEVEL_SOLUTIONS = 20000
 MAX_LEVELS = 500
@@ -350,7 +352,7 @@ class _Model:
         s = cp_model.CpSolver()
         s.parameters.num_workers = 1
         s.parameters.random_seed = 1
-        s.parameters.max_time_in_seconds = SOLVE_SECONDS
+        s.parameters.max_deterministic_time = SOLVE_WORK
         # the products of teeth need the stronger relaxation: level 1 leaves some models unsettled
         # after minutes that level 2 settles in a tenth of a second
         s.parameters.linearization_level = 2
@@ -560,8 +562,8 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) 
         good.sort(key=lambda t: t[0].sort_key())
         found.extend(Found(d, spec) for d, spec in good)
     if unsettled:
-        notes.append(f"{unsettled} of {len(cands)} gear arrangements were not settled within {SOLVE_SECONDS:g} s each; "
-                     "their designs are not listed")
+        notes.append(f"{unsettled} of {len(cands)} gear arrangements were not settled within the solver's work limit "
+                     f"({SOLVE_WORK:g} deterministic s each); their designs are not listed")
     # exhausted: every model is settled with nothing left
     exhausted = not floor and all(x is None for x in exact.values()) and not unsettled
     shown = found[: opts.limit]
