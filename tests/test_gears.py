@@ -102,7 +102,7 @@ def check_independently(grm: GRM, target: str, design: dict, zeros, nonzero, tee
         assert M[r][c] == 0
     for r, c in nonzero:
         assert M[r][c] != 0
-    assert det(M) != 0
+    assert det(M) != 0 and F(design["det"]) == det(M)
     return ratios, ev
 
 

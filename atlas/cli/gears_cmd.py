@@ -215,7 +215,9 @@ def _print_text(label, grm, train, what, specs, opts, res, count):
             partners = [train.ends[e].partner for e in g.ends]
             click.echo(f"    shared: one gear on link {g.link} ({g.teeth} teeth) meshes {', '.join(map(str, partners))}")
         click.echo("    A = [" + "; ".join(", ".join(fr(x) for x in row) for row in d.matrix) + "]")
-        click.echo("    exact check: required zeros 0, x entries non-zero, det A != 0, teeth, signs, centre distances, shared gears: passed")
+        zeros = ", ".join(f"A[{jo.joint},{jo.input}]" for jo in f.spec.zeros)
+        click.echo(f"    exact check passed: {zeros + ' = 0, ' if zeros else ''}x entries non-zero, det A = {fr(d.det)}; "
+                   "teeth, signs, ring clearance, centre distances, shared gears")
 
 
 COMMANDS = [gears_command]

@@ -84,7 +84,8 @@ def check_design(train: Train, A: sympy.Matrix, spec, opts, d: Design) -> dict[s
     out["conditions_hold"] = all(condition_holds(jo, ratios) for jo in spec.zeros)
     out["side_conditions"] = all(_side_holds(s, ratios) for jo in spec.zeros for s in jo.side_conditions)
     out["nonzero_entries"] = all(M[r][c] != 0 for r, c in spec.nonzero)
-    out["det_nonzero"] = det_numeric(M) != 0
+    d.det = det_numeric(M)
+    out["det_nonzero"] = d.det != 0
     gains = True
     worst = Fraction(0)
     for r, c, v in spec.gains:

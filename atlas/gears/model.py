@@ -207,6 +207,7 @@ class Design:
     gains_inexact: int = 0  # wanted gains met only within the tolerance (the first rank key)
     gain_error: Fraction = Fraction(0)  # largest relative error of the wanted gains, exact
     matrix: list | None = None  # exact numeric A (rows joints, columns inputs)
+    det: Fraction | None = None
     checks: dict | None = None
     rank: int = 0
 
@@ -244,6 +245,7 @@ class Design:
             "pairs": [p.to_json() for p in self.pairs],
             "shared": shared,
             "structure_matrix": [[fr(x) for x in row] for row in self.matrix],
+            "det": fr(self.det),
             "idlers": self.idlers,
             "distinct_gears": len(self.gears),
             "total_teeth": self.total_teeth,

@@ -1,19 +1,20 @@
-"""The search for gear trains (docs/GEARS.md): an integer model for OR-Tools CP-SAT per admissible
-geometry (each group spur or bevel), solved level by level of the ranking.
+"""The search for gear trains (docs/GEARS.md): one OR-Tools CP-SAT model per arrangement (column
+assignment x geometry, each group spur or bevel x sharing, which gear ends are one gear), searched
+best first and level by level of the ranking.
 
-Variables: teeth per gear end, sharing booleans per pair of ends one gear may serve, per pair its
-kind, idlers and sign. The required zeros, the wanted gains and the non-zero requirements are
-polynomials in the ratios ``e_k_j = s N_k / N_j`` taken from the jump-over analysis and the
-symbolic structure matrix; each is multiplied by the denominators ``N_j`` so that it becomes a
-polynomial in the teeth (products as CP-SAT multiplication equalities).
+In an arrangement every gear is one tooth variable; per pair its kind, idlers and sign are booleans
+and small integers. The required zeros (the jump-over factors of atlas.jumpover), the non-zero
+requirements and the wanted gains are polynomials in the ratios ``e_k_j = s N_k / N_j``; each is
+rewritten in the teeth, cleared of denominators and divided by its monomial content in the teeth
+(positive), so that a shared gear cancels symbolically before the solver sees the product.
 
-Ranking: one integer objective that orders designs lexicographically (wanted gains not met
-exactly, idlers, distinct gears, total teeth); designs equal in all four are ordered by their exact
-gain error, then by a total order of their numbers. Level by level: the smallest objective
-value any geometry reaches, then EVERY solution at that value (every variable of the model is a
-function of the design, so solutions and designs correspond one to one), sorted by a total order
-and re-checked exactly (atlas.gears.check); then the next value. One worker and a fixed seed:
-the output does not depend on the machine.
+Ranking: one integer objective orders designs lexicographically (wanted gains not met exactly,
+idlers, distinct gears, total teeth); designs equal in all four are ordered by their exact gain
+error, then by a total order of their numbers. Level by level: the smallest objective value any
+arrangement reaches, then EVERY solution at that value (every variable of a model is a function of
+the design, so solutions and designs correspond one to one), re-checked exactly (atlas.gears.check)
+and sorted; then the next value. One worker, a fixed seed and a deterministic work limit: the
+output does not depend on the machine or its load.
 """
 from __future__ import annotations
 
