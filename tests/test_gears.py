@@ -231,6 +231,48 @@ def test_exact_check_rejects_a_broken_design():
     assert isinstance(A, sympy.Matrix)
 
 
+def test_groups_and_axes_of_fig3():
+    from atlas.gears.model import Group, Train, geometry_ok, train_of
+
+    t = train_of(analyse(load_example("fig3")))
+    assert [(g.carrier, g.axes, [t.pairs[i].links for i in g.pairs]) for g in t.groups] == [
+        (2, ("a", "b"), [(7, 8), (9, 3)]), (5, ("a", "d"), [(7, 6), (6, 9)]), (3, ("b", "c"), [(8, 4)])]
+    assert [(p.links, p.axis_j, p.axis_k) for p in t.pairs] == [
+        ((7, 8), "a", "b"), ((7, 6), "a", "d"), ((6, 9), "d", "a"), ((9, 3), "a", "b"), ((8, 4), "b", "c")]
+    # parallelism is transitive: a || b and b || c forbid a bevel pair between a and c
+    tri = Train((), (Group(0, 1, ("a", "b"), ()), Group(1, 2, ("b", "c"), ()), Group(2, 3, ("a", "c"), ())), ())
+    assert not geometry_ok(tri, (False, False, True))
+    assert geometry_ok(tri, (False, True, True)) and geometry_ok(tri, (False, False, False))
+
+
+def test_exact_count_matches_brute_force():
+    """Teeth fixed at 17 and no idlers: every spur pair is external (s = -1; a ring needs 12 more
+    teeth) and every bevel pair has s = +-1. Counting geometries x sharings x signs by hand gives
+    the number of designs, which the search must reach exactly."""
+    import itertools
+
+    group = {"78": 0, "76": 1, "69": 1, "93": 0, "84": 2}
+    shares = [("78", "76"), ("76", "69"), ("69", "93"), ("78", "84")]  # links 7, 6, 9, 8
+    count = 0
+    for bevel in itertools.product([False, True], repeat=3):  # all 8 pass the parallelism rule here
+        for share in itertools.product([False, True], repeat=4):
+            if any(sh and bevel[group[a]] != bevel[group[b]] for (a, b), sh in zip(shares, share)):
+                continue  # one gear is spur or bevel
+            free = [p for p in group if bevel[group[p]]]
+            for signs in itertools.product([-1, 1], repeat=len(free)):
+                s = dict.fromkeys(group, -1) | dict(zip(free, signs))
+                if any(sh and bevel[group[a]] and group[a] == group[b] and s[a] == s[b] for (a, b), sh in zip(shares, share)):
+                    continue  # coaxial partners of one bevel gear mesh from opposite sides
+                if s["78"] == s["93"] * s["76"] * s["69"] and s["76"] * s["69"] != 1:  # Eq. (39), (38)
+                    count += 1
+    out = gears_json("--example", "fig3", "--jump-over", "2:5", "--teeth", "17-17", "--max-idlers", "0", "--limit", "1000")
+    assert count == 160
+    assert out["count"] == {"shown": count, "at_least": count, "exact": True, "arrangements": 60, "unsettled_arrangements": 0}
+    assert len({json.dumps(d["pairs"]) + json.dumps(d["shared"]) for d in out["designs"]}) == count
+    assert "160 of 160 designs" in ok("gears", "--example", "fig3", "--jump-over", "2:5", "--teeth", "17-17",
+                                      "--max-idlers", "0", "--limit", "1000").stdout
+
+
 # ----------------------------------------------------------------------------- atlas GRMs
 
 
