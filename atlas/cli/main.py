@@ -32,6 +32,8 @@ LAZY: dict[str, tuple[str, str]] = {
                  "Numeric A for given gear ratios, tau = A xi, and whether each jump-over condition holds."),
     "export": ("atlas.cli.atlas_cmd:export_command",
                "Export GRMs (graph in canonical numbering, structure matrix, decompositions, jump-over)."),
+    "gears": ("atlas.cli.gears_cmd:gears_command", "Gear trains (teeth, kinds, idlers, shared gears) that make the structure matrix of KEY|FILE "
+              "meet --pattern or --jump-over exactly, ranked, each checked exactly."),
     "list": ("atlas.cli.atlas_cmd:list_command", "List GRMs of the atlas that pass the filters."),
     "report": ("atlas.cli.report_cmd:report_command",
                "Write a self-contained HTML atlas (counts, cards loaded as you scroll, filters, pattern "
