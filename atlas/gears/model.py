@@ -2,7 +2,7 @@
 pairs between the same two axes of one carrier, the gear ends a link may share, and the design
 record with its JSON form.
 
-A gear pair ``[j, k]`` has the ratio ``e_k_j = s * N_k / N_j`` (THEORY.md section 2). Its carrier is
+A gear pair ``[j, k]`` has the ratio ``e_k_j = s * N_k / N_j`` (docs/THEORY.md section 2). Its carrier is
 the transfer vertex of its fundamental circuit in canonical form; the two axes are the two labels
 on that circuit's thin path (the gear on ``j`` turns about the label on ``j``'s side).
 """
