@@ -91,6 +91,9 @@ def check_independently(grm: GRM, target: str, design: dict, zeros, nonzero, tee
             kinds.add("bevel" if p["kind"] == "bevel" else ("ring" if p.get("ring") == link else "spur"))
             axes.add(geo[(j, k)][1 if link == j else 2])
         assert len(kinds) == 1 and len(axes) == 1
+        if kinds == {"bevel"}:  # one pitch cone: the pairs of one carrier, equal partners
+            assert len({geo[(j, k)][0] for j, k in sh["pairs"]}) == 1
+            assert len({by_pair[(j, k)]["teeth"][1 if link == j else 0] for j, k in sh["pairs"]}) == 1
     # the structure matrix, evaluated by `grm-atlas evaluate`
     args = ["evaluate", target, "--format", "json"] + [a for nm, v in ratios.items() for a in ("--ratio", f"{nm}={v}")]
     if db:
@@ -113,9 +116,18 @@ def test_fig3_designs_meet_eq38_and_eq39_exactly():
     out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN)
     designs = out["designs"]
     assert len(designs) == 10 and out["count"]["at_least"] >= 10
+    # the best design of each of the 8 geometries (each of the 3 groups spur or bevel) comes too
+    per_geo = out["best_per_geometry"]
+    assert len(per_geo) == 8 and all(g["design"] is not None for g in per_geo)
+    assert len({tuple(x["kind"] for x in g["geometry"]) for g in per_geo}) == 8
+    for g in per_geo:
+        kinds = {(x["carrier"], tuple(x["axes"])): x["kind"] for x in g["geometry"]}
+        for p in g["design"]["pairs"]:
+            spur = kinds[(p["carrier"], tuple(sorted(p["axes"])))] == "spur"
+            assert (p["kind"] != "bevel") == spur
     grm = load_example("fig3")
     one_bevel_6 = False
-    for d in designs:
+    for d in designs + [g["design"] for g in per_geo]:
         ratios, ev = check_independently(grm, str(FIG / "fig3.json"), d, zeros=[(1, 1)],
                                          nonzero=[(0, 0), (0, 1), (0, 2), (1, 2), (2, 1)])
         e = ratios
@@ -128,6 +140,8 @@ def test_fig3_designs_meet_eq38_and_eq39_exactly():
                 one_bevel_6 |= kinds == {"bevel"}
     assert one_bevel_6
     ranks = [(d["idlers"], d["distinct_gears"], d["total_teeth"]) for d in designs]
+    best = ranks[0]
+    assert all((g["design"]["idlers"], g["design"]["distinct_gears"], g["design"]["total_teeth"]) >= best for g in per_geo)
     assert ranks == sorted(ranks) and [d["rank"] for d in designs] == list(range(1, 11))
 
 
@@ -252,12 +266,16 @@ def test_exact_count_matches_brute_force():
     import itertools
 
     group = {"78": 0, "76": 1, "69": 1, "93": 0, "84": 2}
+    carrier = {"78": 2, "76": 5, "69": 5, "93": 2, "84": 3}
     shares = [("78", "76"), ("76", "69"), ("69", "93"), ("78", "84")]  # links 7, 6, 9, 8
-    count = 0
+    count = arrangements = 0
     for bevel in itertools.product([False, True], repeat=3):  # all 8 pass the parallelism rule here
         for share in itertools.product([False, True], repeat=4):
             if any(sh and bevel[group[a]] != bevel[group[b]] for (a, b), sh in zip(shares, share)):
                 continue  # one gear is spur or bevel
+            if any(sh and bevel[group[a]] and carrier[a] != carrier[b] for (a, b), sh in zip(shares, share)):
+                continue  # a bevel gear serves the pairs of one carrier only
+            arrangements += 1
             free = [p for p in group if bevel[group[p]]]
             for signs in itertools.product([-1, 1], repeat=len(free)):
                 s = dict.fromkeys(group, -1) | dict(zip(free, signs))
@@ -266,10 +284,11 @@ def test_exact_count_matches_brute_force():
                 if s["78"] == s["93"] * s["76"] * s["69"] and s["76"] * s["69"] != 1:  # Eq. (39), (38)
                     count += 1
     out = gears_json("--example", "fig3", "--jump-over", "2:5", "--teeth", "17-17", "--max-idlers", "0", "--limit", "1000")
-    assert count == 160
-    assert out["count"] == {"shown": count, "at_least": count, "exact": True, "arrangements": 60, "unsettled_arrangements": 0}
+    assert (count, arrangements) == (24, 38)
+    assert out["count"] == {"shown": count, "at_least": count, "exact": True, "arrangements": arrangements,
+                            "unsettled_arrangements": 0}
     assert len({json.dumps(d["pairs"]) + json.dumps(d["shared"]) for d in out["designs"]}) == count
-    assert "160 of 160 designs" in ok("gears", "--example", "fig3", "--jump-over", "2:5", "--teeth", "17-17",
+    assert "24 of 24 designs" in ok("gears", "--example", "fig3", "--jump-over", "2:5", "--teeth", "17-17",
                                       "--max-idlers", "0", "--limit", "1000").stdout
 
 

@@ -10,7 +10,7 @@ import click
 from ..canonical import analyse
 from ..exprs import parse_number
 from ..gears.model import DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, MAX_IDLERS, MAX_LIMIT, fr, parse_teeth, train_of
-from ..gears.solve import Options, diagnose, search, spec_for_jump_overs, specs_for_pattern
+from ..gears.solve import MAX_GEOMETRIES, Options, best_per_geometry, diagnose, geometries, search, spec_for_jump_overs, specs_for_pattern
 from ..kinematics import check_solvable, tsai_matrix
 from ..model import GRMError, example_names
 from ..pattern import parse_pattern
@@ -109,9 +109,13 @@ def _geometry(train, spur, bevel) -> tuple:
 @click.option("--gain-tolerance", default="0", metavar="REL",
               help="Accept gains within this relative error, ranked by it [default: 0, exact].")
 @click.option("--limit", type=click.IntRange(1, MAX_LIMIT), default=DEFAULT_LIMIT, show_default=True, help="Designs to show.")
+@click.option("--per-geometry/--no-per-geometry", default=True, show_default=True,
+              help=f"Also give the best design of every geometry (each group spur or bevel) left open, "
+                   f"when there are at most {MAX_GEOMETRIES}.")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @db_option
-def gears_command(target, example, pattern, jump_over, teeth, max_idlers, share, spur, bevel, gains, gain_tolerance, limit, fmt, db):
+def gears_command(target, example, pattern, jump_over, teeth, max_idlers, share, spur, bevel, gains, gain_tolerance, limit,
+                  per_geometry, fmt, db):
     """Gear trains (teeth, kinds, idlers, shared gears) that make the structure matrix of KEY|FILE
     meet --pattern or --jump-over exactly, ranked, each checked exactly."""
     if (target is None) == (example is None):
@@ -166,6 +170,15 @@ def gears_command(target, example, pattern, jump_over, teeth, max_idlers, share,
             raise GRMError(f"no design passed the exact check ({res.discarded} solver designs failed it)")
         raise GRMError(diagnose(train, A, specs, opts))
     count = f"{len(res.found)} of {res.total}" if res.exhausted else f"{len(res.found)} of at least {res.total}"
+    geo_note = None
+    per_geo = []
+    if per_geometry:
+        n_geo = len(geometries(train, opts))
+        if n_geo > MAX_GEOMETRIES:
+            geo_note = (f"{n_geo} geometries are open, more than the {MAX_GEOMETRIES} summarised: "
+                        "fix some groups with --spur/--bevel")
+        elif n_geo > 1:
+            per_geo = best_per_geometry(train, A, specs, opts)
     for n in res.notes:
         click.echo(f"grm-atlas: note: {n}", err=True)
     # models a solver could not settle leave the count a lower bound
@@ -180,11 +193,34 @@ def gears_command(target, example, pattern, jump_over, teeth, max_idlers, share,
             "groups": [{"carrier": g.carrier, "axes": list(g.axes), "pairs": [list(train.pairs[i].links) for i in g.pairs]} for g in train.groups],
             "count": {"shown": len(res.found), "at_least": res.total, "exact": res.exhausted,
                       "arrangements": res.arrangements, "unsettled_arrangements": res.unsettled},
-            "designs": [dict(f.design.to_json(train), columns=list(f.spec.columns),
-                             conditions=[jo.condition for jo in f.spec.zeros]) for f in res.found],
+            "designs": [_design_json(train, f) for f in res.found],
+            "best_per_geometry": [{"geometry": _geometry_json(train, b),
+                                   "design": _design_json(train, f) if f else None} for b, f in per_geo],
+            **({"per_geometry_note": geo_note} if geo_note else {}),
         })
         return
     _print_text(label, grm, train, what, specs, opts, res, count)
+    if geo_note:
+        click.echo(f"grm-atlas: note: {geo_note}", err=True)
+    if per_geo:
+        click.echo("")
+        click.echo(f"Best design of each geometry ({len(per_geo)} open; spur = parallel axes, bevel = intersecting):")
+        for b, f in per_geo:
+            geo = ", ".join(f"{g['carrier']}:{','.join(g['axes'])} {g['kind']}" for g in _geometry_json(train, b))
+            click.echo("")
+            if f is None:
+                click.echo(f"[{geo}]  no design within the bounds")
+                continue
+            click.echo(f"[{geo}]")
+            _print_design(train, specs, f, numbered=False)
+
+
+def _design_json(train, f) -> dict:
+    return dict(f.design.to_json(train), columns=list(f.spec.columns), conditions=[jo.condition for jo in f.spec.zeros])
+
+
+def _geometry_json(train, bevel) -> list[dict]:
+    return [{"carrier": g.carrier, "axes": list(g.axes), "kind": "bevel" if bevel[g.index] else "spur"} for g in train.groups]
 
 
 def _print_text(label, grm, train, what, specs, opts, res, count):
@@ -198,26 +234,29 @@ def _print_text(label, grm, train, what, specs, opts, res, count):
     click.echo(f"{count} designs (teeth {lo}-{hi}, at most {opts.max_idlers} idlers per pair, sharing {opts.share}), "
                "ranked by " + ("gain error, " if specs[0].gains else "") + "idlers, distinct gears, total teeth:")
     for f in res.found:
-        d = f.design
         click.echo("")
-        head = f"#{d.rank}  {d.idlers} idler{'s' if d.idlers != 1 else ''}, {len(d.gears)} gears, {d.total_teeth} teeth"
-        if f.spec.gains:
-            head += f", gain error {fr(d.gain_error)}" + (f" (~{float(d.gain_error):.3g})" if d.gain_error else "")
-        if len(specs) > 1:
-            head += f", columns {list(f.spec.columns)}"
-        click.echo(head)
-        for pd in d.pairs:
-            p = pd.pair
-            kind = pd.kind + (f" (ring on {pd.ring})" if pd.ring is not None else "")
-            click.echo(f"    [{p.j},{p.k}]  {pd.teeth[0]:>3}:{pd.teeth[1]:<3}  {kind:<19} idlers {pd.idlers}  "
-                       f"carrier {p.carrier} axes {p.axis_j},{p.axis_k}  {p.ratio} = {fr(pd.ratio)}")
-        for g in d.shared(train):
-            partners = [train.ends[e].partner for e in g.ends]
-            click.echo(f"    shared: one gear on link {g.link} ({g.teeth} teeth) meshes {', '.join(map(str, partners))}")
-        click.echo("    A = [" + "; ".join(", ".join(fr(x) for x in row) for row in d.matrix) + "]")
-        zeros = ", ".join(f"A[{jo.joint},{jo.input}]" for jo in f.spec.zeros)
-        click.echo(f"    exact check passed: {zeros + ' = 0, ' if zeros else ''}x entries non-zero, det A = {fr(d.det)}; "
-                   "teeth, signs, ring clearance, centre distances, shared gears")
+        _print_design(train, specs, f)
 
+
+def _print_design(train, specs, f, numbered=True):
+    d = f.design
+    head = (f"#{d.rank}  " if numbered else "    ") + f"{d.idlers} idler{'s' if d.idlers != 1 else ''}, {len(d.gears)} gears, {d.total_teeth} teeth"
+    if f.spec.gains:
+        head += f", gain error {fr(d.gain_error)}" + (f" (~{float(d.gain_error):.3g})" if d.gain_error else "")
+    if len(specs) > 1:
+        head += f", columns {list(f.spec.columns)}"
+    click.echo(head)
+    for pd in d.pairs:
+        p = pd.pair
+        kind = pd.kind + (f" (ring on {pd.ring})" if pd.ring is not None else "")
+        click.echo(f"    [{p.j},{p.k}]  {pd.teeth[0]:>3}:{pd.teeth[1]:<3}  {kind:<19} idlers {pd.idlers}  "
+                   f"carrier {p.carrier} axes {p.axis_j},{p.axis_k}  {p.ratio} = {fr(pd.ratio)}")
+    for g in d.shared(train):
+        partners = [train.ends[e].partner for e in g.ends]
+        click.echo(f"    shared: one gear on link {g.link} ({g.teeth} teeth) meshes {', '.join(map(str, partners))}")
+    click.echo("    A = [" + "; ".join(", ".join(fr(x) for x in row) for row in d.matrix) + "]")
+    zeros = ", ".join(f"A[{jo.joint},{jo.input}]" for jo in f.spec.zeros)
+    click.echo(f"    exact check passed: {zeros + ' = 0, ' if zeros else ''}x entries non-zero, det A = {fr(d.det)}; "
+               "teeth, signs, ring clearance, centre distances, shared gears")
 
 COMMANDS = [gears_command]

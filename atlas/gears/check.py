@@ -120,6 +120,8 @@ def _shared_ok(train: Train, d: Design) -> bool:
         if len({k == "bevel" for k in kinds}) != 1:
             return False  # one gear is spur or bevel
         if kinds[0] == "bevel":
+            if len({train.groups[train.pairs[e.pair].group].carrier for e in ends}) != 1:
+                return False  # one pitch cone: the pairs of one carrier only
             # one pitch cone at 90 degrees: equal partner teeth; two coaxial partners from opposite sides
             if len({teeth_of_end[e.index ^ 1] for e in ends}) != 1:
                 return False

@@ -18,6 +18,7 @@ output does not depend on the machine or its load.
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -126,6 +127,10 @@ def _block_ok(train, bevel, part, forced, share) -> bool:
         if len(geo) != 1:
             return False  # one gear is spur or bevel
         if geo == {True}:
+            # planets of two carriers that turn relative to each other would meet on its one
+            # pitch cone: a bevel gear serves the pairs of one carrier only
+            if len({train.groups[train.pairs[train.ends[e].pair].group].carrier for e in b}) != 1:
+                return False
             per_group: dict[int, int] = {}
             for e in b:
                 g = train.pairs[train.ends[e].pair].group
@@ -483,8 +488,7 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) 
     from .check import check_design
 
     prep = _Prepared(A)
-    geoms = [b for b in itertools.product((False, True), repeat=len(train.groups))
-             if geometry_ok(train, b) and all(b[g] == bv for g, bv in opts.geometry)]
+    geoms = geometries(train, opts)
     if not geoms:
         raise GRMError("no geometry meets --spur/--bevel: parallel axes make an intersecting pair parallel")
     w_gears, _wi, _wg = weights(train, opts)
@@ -573,11 +577,33 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) 
     return Result(shown, len(found), exhausted, discarded, notes, len(cands), unsettled)
 
 
+# more geometries than this and the per-geometry summary is left out (fix some with --spur/--bevel)
+MAX_GEOMETRIES = 16
+
+
+def geometries(train: Train, opts: Options) -> list[tuple[bool, ...]]:
+    """Every admissible geometry (each group spur or bevel) that --spur/--bevel leave open."""
+    return [b for b in itertools.product((False, True), repeat=len(train.groups))
+            if geometry_ok(train, b) and all(b[g] == bv for g, bv in opts.geometry)]
+
+
+def best_per_geometry(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options):
+    """The best design of each admissible geometry, as (geometry, Found or None), in the order of
+    their designs' rank (geometries with no design last). The ranked list of ``search`` is
+    dominated by the cheapest geometry; an arm's joint axes usually fix the geometry of some
+    groups, so this shows the designer what every other choice costs."""
+    out = []
+    for b in geometries(train, opts):
+        one = dataclasses.replace(opts, geometry=tuple(enumerate(b)), limit=1)
+        res = search(train, A, specs, one)
+        out.append((b, res.found[0] if res.found else None))
+    out.sort(key=lambda t: (t[1] is None, t[1].design.sort_key() if t[1] else ()))
+    return out
+
+
 def diagnose(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options) -> str:
     """Why no design exists: the first constraint (in a fixed order) whose relaxation, together
     with the ones before it, gives a design."""
-    import dataclasses
-
     from .model import MAX_IDLERS, MAX_TEETH
 
     lo, hi = opts.teeth
