@@ -672,7 +672,9 @@ def _replace_link(d, old, new):
 def _put_junk(draw, d):
     """Replace one field, one entry or one item of an entry with a junk value."""
     key = draw(st.sampled_from(["primary", "inputs", "turning_pairs", "gear_pairs", "name", "top"]))
-    val = draw(JUNK)
+    # a copy: sampled_from hands out the same list and dict objects every time, and later edits
+    # would mutate them across examples (until one holds itself: "Circular reference detected")
+    val = copy.deepcopy(draw(JUNK))
     if key == "top":
         return val if draw(st.booleans()) else [d]
     seq = d.get(key)
