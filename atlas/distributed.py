@@ -1,8 +1,9 @@
 """Running the enumerator's shard tasks on an existing Dask distributed cluster (optional extra
 ``grm-atlas[dist]``).
 
-``run_on_dask(tasks, address)`` submits :func:`atlas.enumerate.run_shard` once per task to the
-scheduler at ``address`` and yields each ``(records by key, Stats)`` as it completes, exactly what
+``run_on_dask(tasks, address, run)`` submits ``run`` (:func:`atlas.enumerate.run_shard`, passed in
+so that this module and the enumerator do not import each other) once per task to the scheduler at
+``address`` and yields each ``(records by key, Stats)`` as it completes, exactly what
 :func:`atlas.enumerate.iter_parts` yields for local processes; the merged result does not depend on
 the completion order. The workers need grm-atlas installed (the same version as the client: the
 records are pickled between them).
@@ -16,7 +17,7 @@ and run ``grm-atlas enumerate --dof 3 --max-links 12 --scheduler tcp://HOST:8786
 """
 from __future__ import annotations
 
-from typing import Iterator
+from typing import Callable, Iterator
 
 from .model import GRMError
 
@@ -37,22 +38,22 @@ def _client(address: str):
         raise GRMError(f"cannot reach the Dask scheduler at {address}: {msg}") from None
 
 
-def run_on_dask(tasks: list[tuple], address: str) -> Iterator[tuple[dict, object]]:
+def run_on_dask(tasks: list[tuple], address: str, run: Callable | None = None) -> Iterator[tuple[dict, object]]:
     """Run every shard task (the tuples of :func:`atlas.enumerate.tasks_for`) on the Dask
     scheduler at ``address``; yield ``(records by key, Stats)`` in completion order.
 
     A task's result is released on the cluster as soon as it has been handed over, so the
     cluster holds at most the results not yet consumed. If the consumer stops early (an error,
     Ctrl-C, SIGTERM), the remaining tasks are cancelled."""
-    from .enumerate import run_shard
-
     if not tasks:
         return
+    if run is None:
+        raise TypeError("run_on_dask needs the task function (atlas.enumerate.run_shard)")
     client = _client(address)
     futures = []
     try:
         # fresh task keys on every run: a re-run must not pick up a stale result
-        futures = [client.submit(run_shard, *t, key=_task_key(t)) for t in tasks]
+        futures = [client.submit(run, *t, key=_task_key(t)) for t in tasks]
         from dask.distributed import as_completed
 
         for fut in as_completed(futures, loop=client.loop):

@@ -11,11 +11,14 @@ deterministic order; no database is involved.
 """
 from __future__ import annotations
 
+import heapq
 import json
 import multiprocessing as mp
 import os
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import lru_cache
+from math import comb
 from typing import Callable, Iterable, Iterator, Sequence
 
 
@@ -25,7 +28,7 @@ from .compose import Composed, Disjointed, Item, Jointed, compose, describe, ite
 from .exprs import ratio_name, sample_value
 from .kinematics import det_mod, to_mod, tsai_mod, tsai_numeric
 from .model import GRMError
-from .unitwise import unitwise_factored, unitwise_mod, unitwise_numeric
+from .unitwise import unitwise_factored_cached, unitwise_mod, unitwise_numeric
 
 UNIT_SETS = ("published", "extended")
 JOINTED_CHOICES = ("any", "none", "only")
@@ -111,7 +114,10 @@ def _chains(first_kind: list[str], tus: list[str], length: int, budget: int, cos
 class ItemInfo:
     item: Item
     cost: int
-    supports: tuple[int, ...]  # per column: last joint its column can reach
+    # per column: the last joint it reaches, modulo the item's other columns. Beyond joint kU the
+    # upper column of a jointed pair is (PU*G12)/(PL*G22) times the lower one, so after a column
+    # operation (which keeps det A up to a non-zero factor) it reaches joint kU only.
+    supports: tuple[int, ...]
 
 
 def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "any") -> list[ItemInfo]:
@@ -141,7 +147,7 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
                                 for upost, cpu in _chains(tus, tus, ku - m - 1, rem, cost):
                                     for lpost, cpl in _chains(tus, tus, kl - m - 1, rem - cpu, cost):
                                         it = Jointed(m, ju, up, lp, upost, lpost)
-                                        out.append(ItemInfo(it, cj + cu + cl + cpu + cpl, (max(ku, kl), kl)))
+                                        out.append(ItemInfo(it, cj + cu + cl + cpu + cpl, (ku, kl)))
     out.sort(key=lambda i: (i.cost, _item_sort(i.item)))
     return out
 
@@ -153,31 +159,232 @@ def _item_sort(it: Item):
 # ------------------------------------------------------------------ stage 2: candidates
 
 
-def candidates(n: int, items: Sequence[ItemInfo], budget: int, jointed: str = "any") -> Iterator[tuple[int, ...]]:
-    """Multisets (non-decreasing index tuples) of items with total width n and cost <= budget."""
-    widths = [it.item.width for it in items]
-    costs = [it.cost for it in items]
-    # items are sorted by cost, so a suffix can be cut as soon as the cost exceeds the budget
-    chosen: list[int] = []
+class Completions:
+    """How many multisets of ``items[i:]`` have total width exactly ``w`` and cost at most ``b``:
+    the size of a subtree of the candidate stream, without walking it (for the counts of what is
+    cut, and to balance the shards).
 
-    def rec(start, width, cost):
-        if width == n:
-            if jointed == "only" and all(widths[i] == 1 for i in chosen):
+    Items are sorted by cost, so ``items[i:]`` is the rest of the run of items of cost c_i (of
+    widths 1 and 2) plus every item of higher cost; the latter's generating function
+    prod 1 / (1 - x^width y^cost) is tabulated once per cost level."""
+
+    def __init__(self, items: Sequence[ItemInfo], n: int, budget: int):
+        self.n, self.budget = n, budget
+        self.costs = [it.cost for it in items]
+        widths = [it.item.width for it in items]
+        N = len(items)
+        # per index: items of width 1 and 2 from i to the end of its cost run
+        self.run1, self.run2 = [0] * (N + 1), [0] * (N + 1)
+        for i in range(N - 1, -1, -1):
+            same = i + 1 < N and self.costs[i + 1] == self.costs[i]
+            self.run1[i] = (self.run1[i + 1] if same else 0) + (widths[i] == 1)
+            self.run2[i] = (self.run2[i + 1] if same else 0) + (widths[i] == 2)
+        levels: dict[int, list[int]] = {}
+        for c, w in zip(self.costs, widths):
+            levels.setdefault(c, [0, 0])[w - 1] += 1
+        table = [[0] * (budget + 1) for _ in range(n + 1)]  # exact width, exact cost
+        table[0][0] = 1
+        self.above: dict[int, list[list[int]]] = {}  # cost level -> cumulative table of higher costs
+        for c in sorted(levels, reverse=True):
+            self.above[c] = [self._cumulative(row) for row in table]
+            m1, m2 = levels[c]
+            table = self._times_run(table, c, m1, m2)
+
+    @staticmethod
+    def _cumulative(row):
+        out, acc = [], 0
+        for x in row:
+            acc += x
+            out.append(acc)
+        return out
+
+    def _times_run(self, table, c, m1, m2):
+        """table * (1 - x y^c)^-m1 * (1 - x^2 y^c)^-m2, truncated (exact width and cost)."""
+        n, B = self.n, self.budget
+        out = [[0] * (B + 1) for _ in range(n + 1)]
+        for k1 in range(n + 1):
+            a = comb(m1 + k1 - 1, k1) if k1 else 1
+            if not a:
+                break
+            for k2 in range((n - k1) // 2 + 1):
+                b = comb(m2 + k2 - 1, k2) if k2 else 1
+                if not b:
+                    break
+                dw, dc = k1 + 2 * k2, (k1 + k2) * c
+                if dc > B:
+                    break
+                f = a * b
+                for w in range(n + 1 - dw):
+                    src, dst = table[w], out[w + dw]
+                    for cc in range(B + 1 - dc):
+                        if src[cc]:
+                            dst[cc + dc] += f * src[cc]
+        return out
+
+    def count(self, i: int, w: int, b: int) -> int:
+        if b < 0 or w < 0:
+            return 0
+        if i >= len(self.costs):
+            return int(w == 0)
+        c, m1, m2 = self.costs[i], self.run1[i], self.run2[i]
+        above = self.above[c]
+        total = 0
+        for k1 in range(w + 1):
+            a = comb(m1 + k1 - 1, k1) if k1 else 1
+            if not a:
+                break
+            for k2 in range((w - k1) // 2 + 1):
+                bb = comb(m2 + k2 - 1, k2) if k2 else 1
+                if not bb:
+                    break
+                rest = b - (k1 + k2) * c
+                if rest < 0:
+                    break
+                total += a * bb * above[w - k1 - 2 * k2][rest]
+        return total
+
+
+DIRECT_DRIVE = Disjointed(("IU-1",))
+
+
+class Generator:
+    """The candidate stream: multisets (non-decreasing index tuples) of items of total width n and
+    cost <= budget, with two kinds of multiset cut while they are built, never composed:
+
+    * ``cut_repeated_input``: the direct drive (IU-1 alone) twice: two equal columns (1, 0, ..., 0);
+    * ``cut_singular``: the columns' reaches (``ItemInfo.supports``) violate Hall's condition (more
+      than t columns confined to joints 1..t), so det A = 0 for every ratio value.
+
+    A cut prefix is counted with the size of its whole subtree (:class:`Completions`)."""
+
+    def __init__(self, n: int, items: Sequence[ItemInfo], budget: int):
+        self.n, self.items, self.budget = n, items, budget
+        self.widths = [it.item.width for it in items]
+        self.costs = [it.cost for it in items]
+        self.sups = [it.supports for it in items]
+        self.dd = next((i for i, it in enumerate(items) if it.item == DIRECT_DRIVE), -1)
+        self._completions = None
+        self.cut_repeated_input = 0
+        self.cut_singular = 0
+
+    @property
+    def completions(self) -> Completions:
+        if self._completions is None:
+            self._completions = Completions(self.items, self.n, self.budget)
+        return self._completions
+
+    def _why_cut(self, prev: int, i: int, reach: list[int]) -> str | None:
+        """reach[t] = columns confined to joints 1..t so far; updated in place unless cut."""
+        if i == self.dd and prev == self.dd:
+            return "repeated_input"
+        sups = self.sups[i]
+        n = self.n
+        lo = min(sups)
+        for t in range(lo, n + 1):
+            add = 0
+            for s in sups:
+                if s <= t:
+                    add += 1
+            if reach[t] + add > t:
+                return "singular"
+        for s in sups:
+            for t in range(s, n + 1):
+                reach[t] += 1
+        return None
+
+    def _cut(self, why: str, i: int, width: int, cost: int) -> None:
+        k = self.completions.count(i, self.n - width, self.budget - cost)
+        if why == "repeated_input":
+            self.cut_repeated_input += k
+        else:
+            self.cut_singular += k
+
+    def subtree(self, prefix: tuple[int, ...] = ()) -> Iterator[tuple[int, ...]]:
+        """Every uncut candidate that extends ``prefix`` (a non-decreasing tuple that fits)."""
+        n = self.n
+        reach = [0] * (n + 1)
+        width = sum(self.widths[i] for i in prefix)
+        cost = sum(self.costs[i] for i in prefix)
+        prev = -1
+        for i in prefix:
+            why = self._why_cut(prev, i, reach)
+            if why:
+                self._cut(why, prefix[-1], width, cost)
                 return
+            prev = i
+        chosen = list(prefix)
+        yield from self._rec(chosen, prefix[-1] if prefix else 0, width, cost, reach)
+
+    def _rec(self, chosen, start, width, cost, reach):
+        n, budget = self.n, self.budget
+        if width == n:
             yield tuple(chosen)
             return
-        for i in range(start, len(items)):
+        widths, costs = self.widths, self.costs
+        prev = chosen[-1] if chosen else -1
+        for i in range(start, len(costs)):
             c = cost + costs[i]
             if c > budget:
                 break
             w = width + widths[i]
             if w > n:
                 continue
+            r = list(reach)
+            why = self._why_cut(prev, i, r)
+            if why:
+                self._cut(why, i, w, c)
+                continue
             chosen.append(i)
-            yield from rec(i, w, c)
+            yield from self._rec(chosen, i, w, c, r)
             chosen.pop()
 
-    yield from rec(0, 0, 0)
+    def children(self, prefix: tuple[int, ...], width: int, cost: int) -> Iterator[tuple[tuple[int, ...], int, int]]:
+        """The prefixes one item longer that fit (cut or not)."""
+        start = prefix[-1] if prefix else 0
+        for i in range(start, len(self.costs)):
+            c = cost + self.costs[i]
+            if c > self.budget:
+                break
+            w = width + self.widths[i]
+            if w <= self.n:
+                yield prefix + (i,), w, c
+
+    def partition(self, count: int) -> list[list[tuple[int, ...]]]:
+        """The stream split into ``count`` disjoint lists of prefixes of about equal subtree size
+        (prefixes larger than 1/(16 count) of the whole are split further); deterministic."""
+        comp = self.completions
+        limit = max(1, comp.count(0, self.n, self.budget) // (16 * count))
+        leaves: list[tuple[int, tuple[int, ...]]] = []
+        stack = [((), 0, 0)]
+        while stack:
+            prefix, width, cost = stack.pop()
+            for p, w, c in self.children(prefix, width, cost):
+                size = comp.count(p[-1], self.n - w, self.budget - c)
+                if size > limit and w < self.n:
+                    stack.append((p, w, c))
+                else:
+                    leaves.append((size, p))
+        leaves.sort(key=lambda x: (-x[0], x[1]))
+        heap = [(0, k) for k in range(count)]
+        out: list[list[tuple[int, ...]]] = [[] for _ in range(count)]
+        for size, p in leaves:
+            load, k = heapq.heappop(heap)
+            out[k].append(p)
+            heapq.heappush(heap, (load + size, k))
+        for ps in out:
+            ps.sort()
+        return out
+
+
+def candidates(n: int, items: Sequence[ItemInfo], budget: int, jointed: str = "any", gen: Generator | None = None) -> Iterator[tuple[int, ...]]:
+    """Multisets (non-decreasing index tuples) of items with total width n and cost <= budget,
+    without those cut as repeated direct drives or structurally singular (see :class:`Generator`,
+    pass one to read the counts of what was cut)."""
+    gen = gen or Generator(n, items, budget)
+    for idx in gen.subtree():
+        if jointed == "only" and all(gen.widths[i] == 1 for i in idx):
+            continue
+        yield idx
 
 
 def _hall_ok(supports: list[int], n: int) -> bool:
@@ -196,9 +403,6 @@ class Candidate:
     links: int = 0
     comp: Composed | None = None
     canon: Canonical | None = None
-
-
-DIRECT_DRIVE = Disjointed(("IU-1",))
 
 
 def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], seed: int = 1) -> Candidate:
@@ -326,7 +530,7 @@ def symbolic_record(cand: Candidate, with_jump_over: bool = True) -> GRMRecord:
     """The record of a new key: canonical graph, A by unit-by-unit evaluation in the canonical
     numbering (factored exact form), decomposition, jump-over analysis."""
     comp, canon = cand.comp, cand.canon
-    F = unitwise_factored(comp, canonical_rename(comp, canon))
+    F = unitwise_factored_cached(comp, canonical_rename(comp, canon))
     n = comp.dof
     order = canon.column_order
     cells = [[F[r][order[c]] for c in range(n)] for r in range(n)]
@@ -363,11 +567,13 @@ def _may_jump(cells) -> bool:
 
 @dataclass
 class Stats:
-    candidates: int = 0
-    invalid_singular: int = 0
-    invalid_repeated_input: int = 0
+    candidates: int = 0  # composed and checked (cut multisets are not candidates)
+    invalid_singular: int = 0  # checked and found singular at the sample points
+    invalid_repeated_input: int = 0  # checked with a repeated direct drive (0 when cut at generation)
     duplicates: int = 0
     stored: int = 0
+    cut_repeated_input: int = 0  # multisets never built: a repeated direct drive
+    cut_singular: int = 0  # multisets never built: structurally singular (Hall's condition on the reaches)
     by_size: Counter = field(default_factory=Counter)  # (dof, links, 'jointed'|'disjointed') -> count
     # --jointed only: keys that also have an all-disjointed composition (they are not jointed)
     disjointed_keys: set = field(default_factory=set)
@@ -379,6 +585,8 @@ class Stats:
         self.invalid_repeated_input += other.invalid_repeated_input
         self.duplicates += other.duplicates
         self.stored += other.stored
+        self.cut_repeated_input += other.cut_repeated_input
+        self.cut_singular += other.cut_singular
         self.by_size.update(other.by_size)
 
     def to_json(self) -> dict:
@@ -386,6 +594,8 @@ class Stats:
             "candidates": self.candidates,
             "invalid_singular": self.invalid_singular,
             "invalid_repeated_input": self.invalid_repeated_input,
+            "cut_repeated_input": self.cut_repeated_input,
+            "cut_singular": self.cut_singular,
             "duplicates_removed": self.duplicates,
             "distinct": self.stored,
             "by_size": [
@@ -411,40 +621,54 @@ def plan(params: Params) -> list[tuple[int, list[ItemInfo]]]:
     return out
 
 
+@lru_cache(maxsize=8)
+def _items(n: int, budget: int, units: str, jointed: str) -> tuple[ItemInfo, ...]:
+    """mtl_items, once per process (a worker runs several shards of one run)."""
+    return tuple(mtl_items(n, budget, units, jointed))
+
+
+@lru_cache(maxsize=8)
+def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> list[list[tuple[int, ...]]]:
+    return Generator(n, _items(n, budget, units, jointed), budget).partition(count)
+
+
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True):
-    """Process every candidate whose ordinal is = shard_index (mod shard_count).
+    """Process the shard_index-th of shard_count disjoint parts of the candidate stream (sets of
+    prefixes of balanced subtree sizes: no shard walks another's part).
 
     Returns (records by key, stats); records hold every decomposition seen in this shard."""
     budget = params.max_links - (n + 1)
     only = params.jointed == "only"
     # A mechanism is jointed only if none of its compositions is all-disjointed, so --jointed
     # only must still look at the all-disjointed candidates: their keys are collected, not stored.
-    items = mtl_items(n, budget, params.units, "any" if only else params.jointed)
+    kind = "any" if only else params.jointed
+    items = _items(n, budget, params.units, kind)
+    gen = Generator(n, items, budget)
     recs: dict[str, GRMRecord] = {}
     st = Stats()
-    for ordinal, idx in enumerate(candidates(n, items, budget, "any" if only else params.jointed)):
-        if ordinal % shard_count != shard_index:
-            continue
-        its = [items[i].item for i in idx]
-        sup = [s for i in idx for s in items[i].supports]
-        if only and all(isinstance(it, Disjointed) for it in its):
+    for prefix in _partition(n, budget, params.units, kind, shard_count)[shard_index]:
+        for idx in gen.subtree(prefix):
+            its = [items[i].item for i in idx]
+            sup = [s for i in idx for s in items[i].supports]
+            if only and all(isinstance(it, Disjointed) for it in its):
+                c = evaluate_candidate(n, its, sup)
+                if c.status == "ok":
+                    st.disjointed_keys.add(c.key)
+                continue
+            st.candidates += 1
             c = evaluate_candidate(n, its, sup)
-            if c.status == "ok":
-                st.disjointed_keys.add(c.key)
-            continue
-        st.candidates += 1
-        c = evaluate_candidate(n, its, sup)
-        if c.status == "singular":
-            st.invalid_singular += 1
-            continue
-        if c.status == "repeated_input":
-            st.invalid_repeated_input += 1
-            continue
-        r = recs.get(c.key)
-        if r is None:
-            recs[c.key] = symbolic_record(c, with_jump_over)
-        else:
-            r.decompositions.append(decomposition_json(c.comp, c.canon))
+            if c.status == "singular":
+                st.invalid_singular += 1
+                continue
+            if c.status == "repeated_input":
+                st.invalid_repeated_input += 1
+                continue
+            r = recs.get(c.key)
+            if r is None:
+                recs[c.key] = symbolic_record(c, with_jump_over)
+            else:
+                r.decompositions.append(decomposition_json(c.comp, c.canon))
+    st.cut_repeated_input, st.cut_singular = gen.cut_repeated_input, gen.cut_singular
     return recs, st
 
 
@@ -492,7 +716,7 @@ def iter_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None) 
     if scheduler:
         from .distributed import run_on_dask
 
-        yield from run_on_dask(tasks, scheduler)
+        yield from run_on_dask(tasks, scheduler, run_shard)
         return
     if jobs <= 1 or len(tasks) <= 1:
         for t in tasks:

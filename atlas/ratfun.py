@@ -128,9 +128,32 @@ class FR:
 
     # -- renaming: name -> (new name, flipped); a flipped symbol s becomes 1/t
     def rename(self, mapping: dict) -> "FR":
-        out = FR(self.c)
+        c = self.c
+        f: dict = {}
+
+        def put(k, e):
+            v = f.get(k, 0) + e
+            if v:
+                f[k] = v
+            else:
+                f.pop(k, None)
+
         for poly, e in self.f.items():
-            out = out * (_rename_poly(poly, mapping) ** e)
+            if len(poly) == 1 and poly[0][1] == 1 and len(poly[0][0]) == 1 and poly[0][0][0][1] == 1:
+                # a single ratio symbol (most factors): renamed, inverted when flipped
+                name = poly[0][0][0][0]
+                new, flip = mapping.get(name, (name, False))
+                put(((((new, 1),), 1),), -e if flip else e)
+                continue
+            names = _poly_names(poly)
+            r = _rename_poly_cached(poly, tuple(mapping.get(nm, (nm, False)) for nm in names))
+            if e != 1:
+                r = r ** e
+            c = c * r.c
+            for k, v in r.f.items():
+                put(k, v)
+        out = FR.__new__(FR)
+        out.c, out.f = c, f if c else {}
         return out
 
     # -- views
@@ -199,6 +222,18 @@ def _from_terms(terms: dict) -> FR:
             out = out * FR.var(name, e)
         return out
     return FR(Fraction(c), {poly: 1})
+
+
+@lru_cache(maxsize=65536)
+def _poly_names(poly: Poly) -> tuple:
+    return tuple(sorted({name for mono, _ in poly for name, _e in mono}))
+
+
+@lru_cache(maxsize=65536)
+def _rename_poly_cached(poly: Poly, targets: tuple) -> FR:
+    """_rename_poly with the mapping given as the targets of _poly_names(poly), in order (the
+    result is shared: callers must not change it)."""
+    return _rename_poly(poly, dict(zip(_poly_names(poly), targets)))
 
 
 def _rename_poly(poly: Poly, mapping: dict) -> FR:

@@ -69,7 +69,14 @@ def _gains_numeric(pl, values):
 
 
 def _matrix(comp: Composed, gains, one, zero):
-    """Columns in the order of comp.columns (= comp.grm.inputs)."""
+    """Rows x columns, columns in the order of comp.columns (= comp.grm.inputs)."""
+    cols = _columns(comp, gains, one, zero)
+    n = comp.dof
+    return [[cols[c][r] for c in range(n)] for r in range(n)]
+
+
+def _columns(comp: Composed, gains, one, zero):
+    """The columns of A, one per MTL of comp (of every item, even when comp is a single item)."""
     n = comp.dof
     cols = []
     for it, pls in zip(comp.items, comp.placements):
@@ -107,7 +114,7 @@ def _matrix(comp: Composed, gains, one, zero):
             up[r - 1] = PU * (G11 * SU + G12 * SL)
             lo[r - 1] = PL * G22 * SL
         cols += [up, lo]
-    return [[cols[c][r] for c in range(n)] for r in range(n)]
+    return cols
 
 
 def unitwise_matrix(comp: Composed, extra_subs=None) -> sympy.Matrix:
@@ -136,8 +143,13 @@ def _unit_fr(unit_name: str):
 def unitwise_factored(comp: Composed, rename: dict):
     """A as factored rational functions (atlas.ratfun.FR); ``rename`` maps the composition's ratio
     names to (new name, flipped) — a flipped symbol s stands for 1/t."""
-    from .exprs import ratio_name
     from .ratfun import FR
+
+    return _matrix(comp, _fr_gains(rename), FR.const(1), FR.const(0))
+
+
+def _fr_gains(rename: dict):
+    from .exprs import ratio_name
 
     def gains(pl):
         u = get(pl.unit)
@@ -147,7 +159,43 @@ def unitwise_factored(comp: Composed, rename: dict):
             local[ratio_name(j, k)] = rename.get(ratio_name(m[j], m[k]), (ratio_name(m[j], m[k]), False))
         return [g.rename(local) for g in _unit_fr(pl.unit)]
 
-    return _matrix(comp, gains, FR.const(1), FR.const(0))
+    return gains
+
+
+@lru_cache(maxsize=1 << 16)
+def _item_columns(n: int, item):
+    """An item composed alone and its column(s) of A as factored rational functions in that
+    composition's own numbering: computed once per process, renamed for every GRM holding it."""
+    from .compose import compose
+
+    from .ratfun import FR
+
+    local = compose(n, [item])
+    return local, _columns(local, _fr_gains({}), FR.const(1), FR.const(0))
+
+
+def unitwise_factored_cached(comp: Composed, rename: dict):
+    """unitwise_factored(comp, rename) from each item's cached columns, renamed: equal rational
+    functions, and the factored form is unique, so the entries (and their text) are identical.
+
+    An item placed in a composition gets the same unit placements as alone, only with other link
+    numbers; the placements give the link correspondence."""
+    from .exprs import ratio_name
+
+    n = comp.dof
+    cols = []
+    for idx, it in enumerate(comp.items):
+        local, lcols = _item_columns(n, it)
+        lm = {}
+        for pl_l, pl_g in zip(local.placements[0], comp.placements[idx]):
+            for (_a, v), (_b, u) in zip(pl_l.links, pl_g.links):
+                lm[v] = u
+        mapping = {}
+        for j, k in local.grm.gear_pairs:
+            nm = ratio_name(lm[j], lm[k])
+            mapping[ratio_name(j, k)] = rename.get(nm, (nm, False))
+        cols += [[x.rename(mapping) for x in col] for col in lcols]
+    return [[cols[c][r] for c in range(n)] for r in range(n)]
 
 
 # ------------------------------------------------------------------ modular check

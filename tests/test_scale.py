@@ -123,4 +123,4 @@ def test_workers_without_grm_atlas_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(E, "run_shard", _no_atlas_on_worker)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as c:
         with pytest.raises(GRMError, match="cannot import grm-atlas"):
-            list(run_on_dask(tasks_for(Params((2,), 6), 1, 2), c.scheduler_address))
+            list(run_on_dask(tasks_for(Params((2,), 6), 1, 2), c.scheduler_address, E.run_shard))
