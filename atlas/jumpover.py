@@ -32,6 +32,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from fractions import Fraction
+from functools import lru_cache
 from typing import Iterator, Mapping, Sequence
 
 import sympy
@@ -39,7 +40,7 @@ import sympy
 from .exprs import canonical, parse_number, sample_value, symbol
 from .kinematics import det_numeric
 from .model import GRMError
-from .ratfun import _poly_expr
+from .ratfun import _poly_expr, _poly_names
 
 WITNESS_SEEDS = tuple(range(1, 11))
 
@@ -155,35 +156,80 @@ class _Prepared:
     @classmethod
     def from_factored(cls, cells) -> "_Prepared":
         """The same from atlas.ratfun.FR cells: numerators, denominators and their irreducible
-        factors are already known, so nothing is cancelled or factored again."""
+        factors are already known, so nothing is cancelled or factored again, and values at a
+        point are computed from the factors (the sympy matrix is built only if an exact
+        fallback needs it)."""
         self = cls.__new__(cls)
         n = len(cells)
         self.n_rows = self.n_cols = n
-        self.A = sympy.Matrix([[x.to_sympy() for x in row] for row in cells])
-        self.nd, self.num_factors, self.text = {}, {}, {}
+        self.cells = cells
+        self._A = None
+        self.num_factors, self.text, self.num_polys = {}, {}, {}
         dfac = {}
+        names = set()
+        self.den_polys = {}
         for r in range(n):
             for c in range(n):
                 x = cells[r][c]
                 self.text[r, c] = x.text()
                 if x.is_zero():
-                    self.nd[r, c] = (sympy.Integer(0), sympy.Integer(1))
                     self.num_factors[r, c] = []
                     continue
-                num = sympy.Rational(x.c.numerator) * sympy.Mul(*[_poly_expr(p) ** e for p, e in x.f.items() if e > 0])
-                den = sympy.Rational(x.c.denominator) * sympy.Mul(*[_poly_expr(p) ** -e for p, e in x.f.items() if e < 0])
-                self.nd[r, c] = (num, den)
-                self.num_factors[r, c] = [_normalise_sign(_poly_expr(p)) for p, e in x.f.items() if e > 0 and len(p) > 1]
+                self.num_polys[r, c] = [p for p, e in x.f.items() if e > 0 and len(p) > 1]
+                self.num_factors[r, c] = [_factor_expr(p) for p in self.num_polys[r, c]]
                 for p, e in x.f.items():
-                    if e < 0 and len(p) > 1:
-                        dfac[_normalise_sign(_poly_expr(p))] = None
-        self.names = sorted({s.name for s in self.A.free_symbols}, key=_natural)
+                    names.update(_poly_names(p))
+                    if e < 0:
+                        self.den_polys[p] = None
+                        if len(p) > 1:
+                            dfac[_factor_expr(p)] = p
+        self.names = sorted(names, key=_natural)
         self.den_factors = list(dfac)
+        self.den_factor_polys = list(dfac.values())
         return self
 
+    @property
+    def A(self) -> sympy.Matrix:
+        if self._A is None:
+            self._A = sympy.Matrix([[x.to_sympy() for x in row] for row in self.cells])
+        return self._A
+
+    @property
+    def nd(self) -> dict:
+        if self._nd is None:
+            self._nd = {}
+            for r in range(self.n_rows):
+                for c in range(self.n_cols):
+                    x = self.cells[r][c]
+                    if x.is_zero():
+                        self._nd[r, c] = (sympy.Integer(0), sympy.Integer(1))
+                        continue
+                    num = sympy.Rational(x.c.numerator) * sympy.Mul(*[_poly_expr(p) ** e for p, e in x.f.items() if e > 0])
+                    den = sympy.Rational(x.c.denominator) * sympy.Mul(*[_poly_expr(p) ** -e for p, e in x.f.items() if e < 0])
+                    self._nd[r, c] = (num, den)
+        return self._nd
+
+    @nd.setter
+    def nd(self, value):
+        self._nd = value
+
+    def is_nonzero(self, r, c) -> bool:
+        if self.cells is not None:
+            return not self.cells[r][c].is_zero()
+        return self.A[r, c] != 0
+
+    def den_vanishes(self, p) -> bool:
+        """Whether some denominator of A is zero at the point."""
+        if self.cells is not None:
+            return any(_poly_value(q, p) == 0 for q in self.den_polys)
+        return any(_ev(self.nd[k][1], p) == 0 for k in self.nd)
+
+    _nd = None
+
     def __init__(self, A: sympy.Matrix):
-        self.num_factors, self.text = None, None
-        self.A = A
+        self.num_factors, self.text, self.num_polys = None, None, None
+        self.cells = None
+        self._A = A
         self.n_rows, self.n_cols = A.shape
         self.nd = {}
         for r in range(self.n_rows):
@@ -204,8 +250,36 @@ class _Prepared:
         self.den_factors = list(dfac)
 
     def value_at(self, r, c, p) -> Fraction:
+        if self.cells is not None:
+            x = self.cells[r][c]
+            v = x.c
+            for q, e in x.f.items():
+                v *= _poly_value(q, p) ** e
+            return v
         n, d = self.nd[r, c]
         return _ev(n, p) / _ev(d, p)
+
+
+def _poly_value(poly, p) -> Fraction:
+    """An atlas.ratfun polynomial ((mono, coeff), ...) at a point."""
+    out = 0
+    for mono, k in poly:
+        t = k
+        for name, e in mono:
+            t = t * p[name] ** e
+        out += t
+    return Fraction(out)
+
+
+@lru_cache(maxsize=1 << 16)
+def _factor_expr(poly):
+    """An atlas.ratfun polynomial as the sign-normalised sympy factor this module works with."""
+    return _normalise_sign(_poly_expr(poly))
+
+
+@lru_cache(maxsize=1 << 16)
+def _factor_rank(f):
+    return (len(sympy.Add.make_args(sympy.expand(f))), str(f))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -218,6 +292,52 @@ class _Choice:
     ratio: sympy.Symbol
     value: sympy.Expr
     value_factors: tuple[sympy.Expr, ...]
+    # fast path (from an atlas.ratfun polynomial): f = a*x + b and the value factors as
+    # polynomials, evaluated without sympy
+    a: tuple | None = field(default=None, compare=False)
+    b: tuple | None = field(default=None, compare=False)
+    value_polys: tuple | None = field(default=None, compare=False)
+
+
+def _poly_sympy(terms: dict):
+    return sympy.Add(*[sympy.Integer(k) * sympy.Mul(*[symbol(nm) ** e for nm, e in mono]) for mono, k in terms.items()])
+
+
+@lru_cache(maxsize=1 << 14)
+def _choose_poly(poly) -> _Choice | None:
+    """choose_ratio(_factor_expr(poly)), read off the polynomial's terms: the same ratio by the
+    same rule (fewest terms of a, a monomial, lowest degree of a, natural name order), the same
+    canonical value (it depends on the rational function -b/a only) and the same value factors
+    (f is irreducible, so a and b are coprime and cancel(-b/a) factors as b and a do)."""
+    from .ratfun import _factor_terms
+
+    best = None
+    for x in sorted(_poly_names(poly), key=_natural):
+        a, b = {}, {}
+        deg = 0
+        for mono, k in poly:
+            d = dict(mono)
+            e = d.pop(x, 0)
+            deg = max(deg, e)
+            if e:
+                a[tuple(sorted(d.items()))] = k
+            else:
+                b[mono] = k
+        if deg != 1:
+            continue
+        key = (len(a), 0 if len(a) == 1 else 1, max(sum(e for _, e in m) for m in a), _natural(x))
+        if best is None or key < best[0]:
+            best = (key, x, a, b)
+    if best is None:
+        return None
+    _, x, a, b = best
+    value = canonical(-_poly_sympy(b) / _poly_sympy(a))
+    vpolys = []
+    for terms in (b, a):
+        fr = _factor_terms(terms)
+        vpolys += [q for q, e in fr.f.items() if e > 0 and len(q) > 1]
+    vf = tuple(_factor_expr(q) for q in vpolys)
+    return _Choice(_factor_expr(poly), symbol(x), value, vf, tuple(a.items()), tuple(b.items()), tuple(vpolys))
 
 
 def choose_ratio(f: sympy.Expr) -> _Choice | None:
@@ -244,6 +364,17 @@ def choose_ratio(f: sympy.Expr) -> _Choice | None:
     return _Choice(f, x, value, vf)
 
 
+# the choice depends on the factor only: once per factor and process
+_choose_cached = lru_cache(maxsize=1 << 14)(choose_ratio)
+_side_text_cached = lru_cache(maxsize=1 << 14)(side_text)
+_str_cached = lru_cache(maxsize=1 << 14)(str)
+
+
+@lru_cache(maxsize=1 << 14)
+def _value_nd(value):
+    return sympy.fraction(sympy.cancel(value))
+
+
 def _candidate_entries(A: sympy.Matrix) -> list[tuple[int, int]]:
     """Entries whose numerator may have several terms (cheap test, no cancellation)."""
     out = []
@@ -263,28 +394,39 @@ def _candidate_entries(A: sympy.Matrix) -> list[tuple[int, int]]:
 
 def _verify(prep: _Prepared, r: int, c: int, ch: _Choice):
     """(later rows, side factors) if the condition is admissible and useful, else None."""
-    A = prep.A
     x = ch.ratio.name
     side = list(dict.fromkeys(prep.den_factors + list(ch.value_factors)))
-    later_candidates = [rr for rr in range(r + 1, prep.n_rows) if A[rr, c] != 0]
-    vnum, vden = sympy.fraction(sympy.cancel(ch.value))
+    later_candidates = [rr for rr in range(r + 1, prep.n_rows) if prep.is_nonzero(rr, c)]
+    vnum, vden = _value_nd(ch.value) if ch.a is None else (None, None)
     names = sorted(set(prep.names) | {s.name for s in ch.value.free_symbols}, key=_natural)
 
     later_nonzero: set[int] = set()
     det_nonzero = False
     witnessed = False
+    fast = prep.cells is not None and ch.a is not None
+    if fast:
+        side_polys = list(dict.fromkeys(prep.den_factor_polys + list(ch.value_polys)))
     for seed in WITNESS_SEEDS:
         p = {nm: sample_value(nm, seed) for nm in names if nm != x}
-        den = _ev(vden, p)
-        if den == 0:
-            continue
-        xv = _ev(vnum, p) / den
+        if fast:
+            den = _poly_value(ch.a, p)
+            if den == 0:
+                continue
+            xv = -_poly_value(ch.b, p) / den
+        else:
+            den = _ev(vden, p)
+            if den == 0:
+                continue
+            xv = _ev(vnum, p) / den
         if xv == 0:
             continue
         p[x] = xv
-        if any(_ev(f, p) == 0 for f in side):
+        if fast:
+            if any(_poly_value(q, p) == 0 for q in side_polys):
+                continue
+        elif any(_ev(f, p) == 0 for f in side):
             continue
-        if any(_ev(prep.nd[k][1], p) == 0 for k in prep.nd):
+        if prep.den_vanishes(p):
             continue
         witnessed = True
         for rr in later_candidates:
@@ -297,6 +439,7 @@ def _verify(prep: _Prepared, r: int, c: int, ch: _Choice):
             break
 
     sub = {ch.ratio: ch.value}
+    A = prep.A if (not witnessed or len(later_nonzero) < len(later_candidates) or not det_nonzero) else None
     if not witnessed:
         # No admissible point found among the seeds: decide admissibility exactly.
         for f in side:
@@ -330,13 +473,14 @@ def _iter_jump_overs(A: sympy.Matrix, inputs: Sequence[int]) -> Iterator[JumpOve
 
 
 def _jump_overs_prepared(prep: "_Prepared", cands, inputs) -> Iterator[JumpOver]:
-    A = prep.A
     for r, c in cands:
-        num, _den = prep.nd[r, c]
-        nf = prep.num_factors[r, c] if prep.num_factors is not None else _nonmonomial_factors(num)
-        factors = sorted(nf, key=lambda f: (len(sympy.Add.make_args(sympy.expand(f))), str(f)))
-        for f in factors:
-            ch = choose_ratio(f)
+        if prep.num_polys is not None:
+            # fast path: the factors as polynomials, the choice read off their terms
+            choices = [(f, p) for p in prep.num_polys[r, c] for f in (_factor_expr(p),)]
+        else:
+            choices = [(f, None) for f in _nonmonomial_factors(prep.nd[r, c][0])]
+        for f, p in sorted(choices, key=lambda fp: _factor_rank(fp[0])):
+            ch = _choose_poly(p) if p is not None else _choose_cached(f)
             if ch is None:
                 continue
             res = _verify(prep, r, c, ch)
@@ -347,11 +491,11 @@ def _jump_overs_prepared(prep: "_Prepared", cands, inputs) -> Iterator[JumpOver]
                 joint=r + 1,
                 column=c,
                 input=inputs[c],
-                entry=prep.text[r, c] if prep.text is not None else str(canonical(A[r, c])),
+                entry=prep.text[r, c] if prep.text is not None else str(canonical(prep.A[r, c])),
                 ratio=ch.ratio.name,
                 value=ch.value,
-                condition=f"{ch.ratio.name} = {ch.value}",
-                side_conditions=tuple(sorted(set(side_text(s) for s in side))),
+                condition=f"{ch.ratio.name} = {_str_cached(ch.value)}",
+                side_conditions=tuple(sorted(set(_side_text_cached(s) for s in side))),
                 later_joints=tuple(rr + 1 for rr in later),
                 factor=f,
             )
