@@ -15,6 +15,7 @@ import heapq
 import json
 import multiprocessing as mp
 import os
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -31,6 +32,7 @@ from .model import GRMError
 from .unitwise import unitwise_factored_cached, unitwise_mod, unitwise_numeric
 
 UNIT_SETS = ("published", "extended")
+_clock = time.process_time
 JOINTED_CHOICES = ("any", "none", "only")
 
 
@@ -299,8 +301,10 @@ class Generator:
         else:
             self.cut_singular += k
 
-    def subtree(self, prefix: tuple[int, ...] = ()) -> Iterator[tuple[int, ...]]:
-        """Every uncut candidate that extends ``prefix`` (a non-decreasing tuple that fits)."""
+    def subtree(self, prefix: tuple[int, ...] = (), residue: int = 0, modulus: int = 1) -> Iterator[tuple[int, ...]]:
+        """Every uncut candidate that extends ``prefix`` (a non-decreasing tuple that fits) by a
+        next item whose index is ``residue`` modulo ``modulus`` (the prefix itself, if complete,
+        belongs to residue 0)."""
         n = self.n
         reach = [0] * (n + 1)
         width = sum(self.widths[i] for i in prefix)
@@ -309,20 +313,27 @@ class Generator:
         for i in prefix:
             why = self._why_cut(prev, i, reach)
             if why:
-                self._cut(why, prefix[-1], width, cost)
+                if residue == 0:  # the whole subtree is cut: counted once
+                    self._cut(why, prefix[-1], width, cost)
                 return
             prev = i
-        chosen = list(prefix)
-        yield from self._rec(chosen, prefix[-1] if prefix else 0, width, cost, reach)
+        if width == n:
+            if residue == 0:
+                yield tuple(prefix)
+            return
+        start = prefix[-1] if prefix else 0
+        if modulus > 1:
+            start += (residue - start) % modulus
+        yield from self._rec(list(prefix), start, width, cost, reach, modulus)
 
-    def _rec(self, chosen, start, width, cost, reach):
+    def _rec(self, chosen, start, width, cost, reach, step=1):
         n, budget = self.n, self.budget
         if width == n:
             yield tuple(chosen)
             return
         widths, costs = self.widths, self.costs
         prev = chosen[-1] if chosen else -1
-        for i in range(start, len(costs)):
+        for i in range(start, len(costs), step):
             c = cost + costs[i]
             if c > budget:
                 break
@@ -339,7 +350,7 @@ class Generator:
             chosen.pop()
 
     def children(self, prefix: tuple[int, ...], width: int, cost: int) -> Iterator[tuple[tuple[int, ...], int, int]]:
-        """The prefixes one item longer that fit (cut or not)."""
+        """The prefixes one item longer that fit (cut or not), with their width and cost."""
         start = prefix[-1] if prefix else 0
         for i in range(start, len(self.costs)):
             c = cost + self.costs[i]
@@ -349,27 +360,35 @@ class Generator:
             if w <= self.n:
                 yield prefix + (i,), w, c
 
-    def partition(self, count: int) -> list[list[tuple[int, ...]]]:
-        """The stream split into ``count`` disjoint lists of prefixes of about equal subtree size
-        (prefixes larger than 1/(16 count) of the whole are split further); deterministic."""
+    def partition(self, count: int) -> list[list[tuple[tuple[int, ...], int, int]]]:
+        """The stream split into ``count`` disjoint parts of about equal size, as lists of pieces
+        (prefix, residue, modulus) for :meth:`subtree`; deterministic.
+
+        Each leading item's subtree size is known without walking it (:class:`Completions`);
+        the subtrees are dealt largest first to the least loaded part, and one too large for a
+        part alone is dealt by its second item's index modulo ``count``, one residue per part."""
         comp = self.completions
-        limit = max(1, comp.count(0, self.n, self.budget) // (16 * count))
-        leaves: list[tuple[int, tuple[int, ...]]] = []
-        stack = [((), 0, 0)]
-        while stack:
-            prefix, width, cost = stack.pop()
-            for p, w, c in self.children(prefix, width, cost):
-                size = comp.count(p[-1], self.n - w, self.budget - c)
-                if size > limit and w < self.n:
-                    stack.append((p, w, c))
-                else:
-                    leaves.append((size, p))
-        leaves.sort(key=lambda x: (-x[0], x[1]))
-        heap = [(0, k) for k in range(count)]
-        out: list[list[tuple[int, ...]]] = [[] for _ in range(count)]
-        for size, p in leaves:
+        n, budget = self.n, self.budget
+        total = comp.count(0, n, budget)
+        big = max(1, total // (2 * count))
+        out: list[list] = [[] for _ in range(count)]
+        loads = [0] * count
+        small = []
+        for (i,), w, c in self.children((), 0, 0):
+            size = comp.count(i, n - w, budget - c)
+            if size > big and w < n:
+                for r in range(count):
+                    k = (r + i) % count
+                    out[k].append(((i,), r, count))
+                    loads[k] += size / count
+            else:
+                small.append((size, i))
+        small.sort(key=lambda x: (-x[0], x[1]))
+        heap = [(loads[k], k) for k in range(count)]
+        heapq.heapify(heap)
+        for size, i in small:
             load, k = heapq.heappop(heap)
-            out[k].append(p)
+            out[k].append(((i,), 0, 1))
             heapq.heappush(heap, (load + size, k))
         for ps in out:
             ps.sort()
@@ -405,11 +424,14 @@ class Candidate:
     canon: Canonical | None = None
 
 
-def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], seed: int = 1) -> Candidate:
+def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], seed: int = 1, times: Counter | None = None) -> Candidate:
+    """Compose, validate, check unit-by-unit against Tsai, key. ``times`` (optional) collects CPU
+    seconds under 'checks' and 'key'."""
     if sum(1 for it in items if it == DIRECT_DRIVE) > 1:
         return Candidate("repeated_input")
     if not _hall_ok(list(supports), n):
         return Candidate("singular")
+    t0 = _clock() if times is not None else 0.0
     comp = compose(n, items)
     st = analyse(comp.grm)
     names = [ratio_name(j, k) for j, k in comp.grm.gear_pairs]
@@ -421,6 +443,8 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
         if A_t is not None and det_mod(A_t) != 0:
             break
     else:
+        if times is not None:
+            times["checks"] += _clock() - t0
         return Candidate("singular")
     try:
         A_u = unitwise_mod(comp, point)
@@ -429,7 +453,12 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
         A_u, A_t = unitwise_numeric(comp, point), tsai_numeric(st, point)
     if A_u != A_t:
         raise MismatchError(f"unit-by-unit and Tsai disagree for {describe(items, comp.grm.inputs)}")
+    if times is not None:
+        t1 = _clock()
+        times["checks"] += t1 - t0
     canon = canonicalize(st)
+    if times is not None:
+        times["key"] += _clock() - t1
     return Candidate("ok", canon.key, len(st.links), comp, canon)
 
 
@@ -526,9 +555,11 @@ def canonical_rename(comp: Composed, canon: Canonical) -> dict:
     return out
 
 
-def symbolic_record(cand: Candidate, with_jump_over: bool = True) -> GRMRecord:
+def symbolic_record(cand: Candidate, with_jump_over: bool = True, times: Counter | None = None) -> GRMRecord:
     """The record of a new key: canonical graph, A by unit-by-unit evaluation in the canonical
-    numbering (factored exact form), decomposition, jump-over analysis."""
+    numbering (factored exact form), decomposition, jump-over analysis. ``times`` (optional)
+    collects CPU seconds under 'symbolic' and 'jump_over'."""
+    t0 = _clock() if times is not None else 0.0
     comp, canon = cand.comp, cand.canon
     F = unitwise_factored_cached(comp, canonical_rename(comp, canon))
     n = comp.dof
@@ -538,10 +569,15 @@ def symbolic_record(cand: Candidate, with_jump_over: bool = True) -> GRMRecord:
     classes = [[x.klass() for x in row] for row in cells]
     g = canon.grm.to_json()
     rec = GRMRecord(cand.key, n, cand.links, g, rows, [decomposition_json(comp, canon)], entry_classes=classes)
+    if times is not None:
+        t1 = _clock()
+        times["symbolic"] += t1 - t0
     if with_jump_over and _may_jump(cells):
         from .jumpover import find_jump_overs_factored
 
         rec.jump_over = [j.to_json() for j in find_jump_overs_factored(cells, g["inputs"])]
+    if times is not None:
+        times["jump_over"] += _clock() - t1
     return rec
 
 
@@ -577,9 +613,12 @@ class Stats:
     by_size: Counter = field(default_factory=Counter)  # (dof, links, 'jointed'|'disjointed') -> count
     # --jointed only: keys that also have an all-disjointed composition (they are not jointed)
     disjointed_keys: set = field(default_factory=set)
+    # CPU seconds per stage, summed over the shards (not part of to_json: it varies run to run)
+    seconds: Counter = field(default_factory=Counter, compare=False)
 
     def merge(self, other: "Stats") -> None:
         self.disjointed_keys |= other.disjointed_keys
+        self.seconds.update(other.seconds)
         self.candidates += other.candidates
         self.invalid_singular += other.invalid_singular
         self.invalid_repeated_input += other.invalid_repeated_input
@@ -646,17 +685,19 @@ def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_j
     gen = Generator(n, items, budget)
     recs: dict[str, GRMRecord] = {}
     st = Stats()
-    for prefix in _partition(n, budget, params.units, kind, shard_count)[shard_index]:
-        for idx in gen.subtree(prefix):
+    T = st.seconds
+    t_start = _clock()
+    for prefix, residue, modulus in _partition(n, budget, params.units, kind, shard_count)[shard_index]:
+        for idx in gen.subtree(prefix, residue, modulus):
             its = [items[i].item for i in idx]
             sup = [s for i in idx for s in items[i].supports]
             if only and all(isinstance(it, Disjointed) for it in its):
-                c = evaluate_candidate(n, its, sup)
+                c = evaluate_candidate(n, its, sup, times=T)
                 if c.status == "ok":
                     st.disjointed_keys.add(c.key)
                 continue
             st.candidates += 1
-            c = evaluate_candidate(n, its, sup)
+            c = evaluate_candidate(n, its, sup, times=T)
             if c.status == "singular":
                 st.invalid_singular += 1
                 continue
@@ -665,10 +706,14 @@ def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_j
                 continue
             r = recs.get(c.key)
             if r is None:
-                recs[c.key] = symbolic_record(c, with_jump_over)
+                recs[c.key] = symbolic_record(c, with_jump_over, times=T)
             else:
+                t0 = _clock()
                 r.decompositions.append(decomposition_json(c.comp, c.canon))
+                T["symbolic"] += _clock() - t0
     st.cut_repeated_input, st.cut_singular = gen.cut_repeated_input, gen.cut_singular
+    # generation: the walk itself, item lists and the partition (what no other stage took)
+    T["generation"] += (_clock() - t_start) - sum(T[k] for k in ("checks", "key", "symbolic", "jump_over"))
     return recs, st
 
 
