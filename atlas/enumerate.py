@@ -755,6 +755,35 @@ def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jum
     return out
 
 
+def _bounded_unordered(pool, tasks: list[tuple], window: int) -> Iterator[tuple[dict, Stats]]:
+    """pool.imap_unordered with at most ``window`` tasks submitted and not yet consumed: when the
+    consumer (the database writes) is slower than the workers, finished shards do not pile up in
+    memory; the workers wait instead."""
+    import queue
+
+    done: queue.SimpleQueue = queue.SimpleQueue()
+    pending = 0
+    it = iter(tasks)
+
+    def submit():
+        nonlocal pending
+        t = next(it, None)
+        if t is None:
+            return
+        pending += 1
+        pool.apply_async(_run_shard_star, (t,), callback=lambda r: done.put((True, r)), error_callback=lambda e: done.put((False, e)))
+
+    for _ in range(window):
+        submit()
+    while pending:
+        ok, r = done.get()
+        pending -= 1
+        if not ok:
+            raise r
+        submit()
+        yield r
+
+
 def iter_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[dict, Stats]]:
     """Run shard tasks on local processes (or a Dask scheduler) and yield their results as they
     finish; the merged result does not depend on the order."""
@@ -770,7 +799,7 @@ def iter_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None) 
     ctx = mp.get_context("fork" if hasattr(os, "fork") else "spawn")
     pool = ctx.Pool(jobs)
     try:
-        yield from pool.imap_unordered(_run_shard_star, tasks)
+        yield from _bounded_unordered(pool, tasks, 2 * jobs)
         # all results are in: let the workers exit on their sentinels. Pool.terminate() (what
         # `with Pool()` does) can hang here for good: it races the sentinels against SIGTERM
         # (CPython issues #78178, #96995); seen about once in 12 `--jobs 2` runs on a loaded machine

@@ -162,7 +162,7 @@ def _fr_gains(rename: dict):
     return gains
 
 
-@lru_cache(maxsize=1 << 16)
+@lru_cache(maxsize=4096)  # bounded: at 4-5 DOF there are 10^5 items and a worker must stay small
 def _item_columns(n: int, item):
     """An item composed alone and its column(s) of A as factored rational functions in that
     composition's own numbering: computed once per process, renamed for every GRM holding it."""

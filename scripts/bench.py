@@ -24,6 +24,15 @@ What is measured:
    distinct GRMs of the dedup set; every sampled matrix is checked equal (untimed).
 5. jobs: ``enumerate --jobs 1`` against ``--jobs 2`` on one case (best of --repeat runs each), the
    two exports compared byte for byte.
+6. split (issue 12): the library path in a child process (``enumerate_grms`` then
+   ``store.add_records`` into SQLite) on one case, CPU seconds per stage: generation (the candidate
+   walk, item lists, shard partition), checks (compose, validate, unit-by-unit against Tsai
+   modulo a prime), key (pynauty), symbolic (A renamed from the cached item columns, text,
+   decompositions), jump-over, merge, writes; and the interpreter's imports.
+7. before/after (issue 12): the same ``enumerate`` cases with the code of --baseline-commit
+   (default 3481a76, extracted with ``git archive`` into a temporary folder and put first on
+   PYTHONPATH), in the same run: GRMs per CPU second of both, and whether the exports are
+   byte-identical.
 """
 from __future__ import annotations
 
@@ -41,18 +50,21 @@ from pathlib import Path
 TARGETS = {
     "unitwise_vs_tsai": 100.0,  # x faster per GRM
     "key_vs_vf2_at_5000": 20.0,  # x faster, and growing with the candidates
-    "grms_per_s_per_core_3dof": 1000.0,
-    "jobs2_speedup": 1.7,
+    "grms_per_s_per_core_3dof": 1500.0,  # issue 12: end to end into SQLite, 3 DOF up to 13 links
+    "jobs2_speedup": 1.8,  # issue 12: on 3 DOF up to 14 links
 }
 
 FULL = dict(
-    throughput="3:9,3:10,3:11,3:12,4:12,4:13",
+    throughput="3:11,3:12,3:13,4:13,4:14",
     dedup_source="3:13",
     dedup_sizes="1000,2000,5000",
     struct_sample=100,
-    jobs_case="3:12",
+    jobs_case="3:14",
     repeat=2,
     memory_shards=64,
+    split_case="3:13",
+    baseline_cases="3:12,3:13",
+    baseline_commit="3481a76",
 )
 QUICK = dict(
     throughput="3:9,3:10,4:12",
@@ -62,6 +74,9 @@ QUICK = dict(
     jobs_case="3:10",
     repeat=1,
     memory_shards=32,
+    split_case="3:10",
+    baseline_cases="3:10",
+    baseline_commit="3481a76",
 )
 
 
@@ -100,12 +115,18 @@ def loadavg() -> list[float]:
 # ------------------------------------------------------------------ child processes
 
 
-def run_cli(args: list[str]) -> dict:
+def run_cli(args: list[str], code_dir: Path | None = None) -> dict:
     """Run `grm-atlas ARGS` as a child; wall seconds, CPU seconds (with its reaped workers), peak
-    RSS (MiB, the largest of the process and its workers) and stdout."""
+    RSS (MiB, the largest of the process and its workers) and stdout. ``code_dir``: run the atlas
+    package found there (an older commit) instead of the installed one."""
+    env = None
+    if code_dir is not None:
+        env = {**os.environ, "PYTHONPATH": str(code_dir) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
-        p = subprocess.Popen([sys.executable, "-m", "atlas.cli", *map(str, args)], stdout=out, stderr=err)
+        # cwd: `-m` puts the working directory first on sys.path, ahead of PYTHONPATH
+        p = subprocess.Popen([sys.executable, "-m", "atlas.cli", *map(str, args)], stdout=out, stderr=err, env=env,
+                             cwd=str(code_dir) if code_dir is not None else None)
         _, status, ru = os.wait4(p.pid, 0)
         wall = time.perf_counter() - t0
         p.returncode = os.waitstatus_to_exitcode(status)
@@ -117,9 +138,9 @@ def run_cli(args: list[str]) -> dict:
     return {"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "rss_mb": ru.ru_maxrss / 1024, "stdout": stdout}
 
 
-def enumerate_case(dof: int, links: int, tmp: Path, *extra) -> dict:
+def enumerate_case(dof: int, links: int, tmp: Path, *extra, code_dir: Path | None = None) -> dict:
     db = tmp / f"e_{dof}_{links}_{'_'.join(map(str, extra)) or 'default'}_{time.monotonic_ns()}.sqlite"
-    r = run_cli(["enumerate", "--dof", dof, "--max-links", links, "--db", db, "-q", "--format", "json", *extra])
+    r = run_cli(["enumerate", "--dof", dof, "--max-links", links, "--db", db, "-q", "--format", "json", *extra], code_dir)
     s = json.loads(r["stdout"])
     return {
         "dof": dof, "links": links, "args": list(map(str, extra)), "candidates": s["candidates"], "distinct": s["distinct"],
@@ -129,8 +150,68 @@ def enumerate_case(dof: int, links: int, tmp: Path, *extra) -> dict:
     }
 
 
-def export(db: str) -> str:
-    return run_cli(["export", "--db", db])["stdout"]
+def export(db: str, code_dir: Path | None = None) -> str:
+    return run_cli(["export", "--db", db], code_dir)["stdout"]
+
+
+# ------------------------------------------------------------------ 6, 7: split, before/after
+
+
+def bench_split(dof: int, links: int, tmp: Path) -> dict:
+    """CPU seconds per stage of the library path, in a fresh child process (see the docstring)."""
+    db = tmp / f"split_{dof}_{links}.sqlite"
+    code = (
+        "import json,time;c=time.process_time;t0=c();"
+        "from atlas.enumerate import enumerate_grms,Stats;from atlas.store import atlas as A;from atlas.store.db import open_store;"
+        f"t1=c();st=Stats();r=enumerate_grms({dof},{links},stats_out=st);t2=c();"
+        f"s=open_store({str(db)!r},create=True);A.add_records(s,r);t3=c();"
+        "print(json.dumps({'imports':t1-t0,'compute':t2-t1,'writes':t3-t2,'distinct':len(r),'stages':dict(st.seconds),'stats':st.to_json()}))"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"bench: split run failed:\n{p.stderr}")
+    d = json.loads(p.stdout)
+    db.unlink(missing_ok=True)
+    stages = {k: round(d["stages"].get(k, 0.0), 3) for k in ("generation", "checks", "key", "symbolic", "jump_over")}
+    stages["merge"] = round(max(0.0, d["compute"] - sum(d["stages"].values())), 3)
+    stages["writes"] = round(d["writes"], 3)
+    total = d["compute"] + d["writes"]
+    st = d["stats"]
+    return {
+        "case": f"{dof}:{links}", "distinct": d["distinct"], "candidates": st["candidates"],
+        "cut_repeated_input": st["cut_repeated_input"], "cut_singular": st["cut_singular"],
+        "imports_s": round(d["imports"], 3), "stages_s": stages, "total_s": round(total, 3),
+        "shares": {k: round(v / total, 3) for k, v in stages.items()} if total else {},
+        "grms_per_cpu_s": round(d["distinct"] / total, 1) if total else None,
+    }
+
+
+def old_code(commit: str, tmp: Path) -> Path:
+    """The atlas package of ``commit`` extracted into tmp (git archive: no worktree is created)."""
+    out = tmp / f"code_{commit}"
+    out.mkdir()
+    root = Path(__file__).resolve().parent.parent
+    arc = subprocess.run(["git", "-C", str(root), "archive", commit, "atlas"], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(out)], input=arc, check=True)
+    return out
+
+
+def bench_before_after(cases, commit: str, tmp: Path) -> list[dict]:
+    code = old_code(commit, tmp)
+    rows = []
+    for dof, links in cases:
+        new = enumerate_case(dof, links, tmp)
+        old = enumerate_case(dof, links, tmp, code_dir=code)
+        same = export(new["db"]) == export(old["db"], code)
+        for r in (new, old):
+            Path(r["db"]).unlink(missing_ok=True)
+        rows.append({
+            "case": f"{dof}:{links}", "distinct": new["distinct"], "identical_export": same,
+            "old_candidates": old["candidates"], "new_candidates": new["candidates"],
+            "old_cpu_s": old["cpu_s"], "new_cpu_s": new["cpu_s"], "old_grms_per_cpu_s": old["grms_per_cpu_s"],
+            "new_grms_per_cpu_s": new["grms_per_cpu_s"], "cpu_ratio": round(old["cpu_s"] / new["cpu_s"], 2),
+        })
+    return rows
 
 
 # ------------------------------------------------------------------ 1, 2: throughput and memory
@@ -338,6 +419,7 @@ def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
     best = {j: min(rs, key=lambda r: r["wall_s"]) for j, rs in runs.items()}
     return {
         "case": f"{dof}:{links}", "repeat": repeat, "distinct": best[1]["distinct"], "identical_export": identical,
+        "loadavg_after": loadavg(),
         "jobs1_wall_s": best[1]["wall_s"], "jobs2_wall_s": best[2]["wall_s"],
         "jobs1_run_s": best[1]["run_s"], "jobs2_run_s": best[2]["run_s"],
         "jobs1_cpu_s": best[1]["cpu_s"], "jobs2_cpu_s": best[2]["cpu_s"],
@@ -373,7 +455,7 @@ def targets(res: dict) -> dict:
                              "growing": growing, "met": last["ratio"] >= TARGETS["key_vs_vf2_at_5000"] and growing and last["candidates"] >= 5000}
     tp = [r for r in res.get("throughput", []) if r["dof"] == 3 and not r["args"]]
     if tp:
-        big = max(tp, key=lambda r: r["candidates"])
+        big = max(tp, key=lambda r: r["distinct"])
         out["grms_per_s_per_core_3dof"] = {"target": TARGETS["grms_per_s_per_core_3dof"], "case": f"3:{big['links']}",
                                            "measured_per_cpu_s": big["grms_per_cpu_s"], "measured_per_wall_s": big["grms_per_s"],
                                            "met": big["grms_per_cpu_s"] >= TARGETS["grms_per_s_per_core_3dof"]}
@@ -420,6 +502,20 @@ def report(res: dict) -> str:
         ["jobs", "wall s", "run s (no start-up)", "CPU s"],
         [[1, j["jobs1_wall_s"], j["jobs1_run_s"], j["jobs1_cpu_s"]], [2, j["jobs2_wall_s"], j["jobs2_run_s"], j["jobs2_cpu_s"]]])
         + f"\nspeed-up {j['speedup']}x (wall), {j['speedup_run']}x (run)")
+    sp = res.get("split")
+    if sp:
+        parts.append(f"\nsplit of the library path on {sp['case']} ({sp['distinct']} GRMs from {sp['candidates']} candidates; cut while "
+                     f"generated: {sp['cut_repeated_input']} repeated direct drive, {sp['cut_singular']} structurally singular); "
+                     f"CPU s, imports {sp['imports_s']} s apart\n" + table(
+                         ["stage", "CPU s", "share"],
+                         [[k, v, f"{100 * sp['shares'].get(k, 0):.1f}%"] for k, v in sp["stages_s"].items()]
+                         + [["total", sp["total_s"], f"{sp['grms_per_cpu_s']} GRMs/CPU s"]]))
+    ba = res.get("before_after")
+    if ba:
+        parts.append(f"\nbefore/after: enumerate -> SQLite with the code of {res['config']['baseline_commit']} (old) and this code (new)\n" + table(
+            ["case", "distinct", "old cand.", "new cand.", "old CPU s", "new CPU s", "old GRMs/CPU s", "new GRMs/CPU s", "old/new CPU", "same export"],
+            [[r["case"], r["distinct"], r["old_candidates"], r["new_candidates"], r["old_cpu_s"], r["new_cpu_s"], r["old_grms_per_cpu_s"],
+              r["new_grms_per_cpu_s"], f"{r['cpu_ratio']}x", r["identical_export"]] for r in ba]))
     rows = []
     for name, t in res["targets"].items():
         meas = t.get("measured", t.get("measured_per_cpu_s"))
@@ -446,6 +542,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs-case", help="DOF:LINKS of the --jobs comparison (full: %s)" % FULL["jobs_case"])
     ap.add_argument("--repeat", type=int, help="runs per --jobs setting, best taken (full: %d)" % FULL["repeat"])
     ap.add_argument("--memory-shards", type=int, help="shards of the memory re-run of the largest case (full: %d)" % FULL["memory_shards"])
+    ap.add_argument("--split-case", help="DOF:LINKS of the per-stage split (full: %s)" % FULL["split_case"])
+    ap.add_argument("--baseline-cases", help="DOF:LINKS,... run with the old code too; empty: skip (full: %s)" % FULL["baseline_cases"])
+    ap.add_argument("--baseline-commit", help="the old code's commit (default %s)" % FULL["baseline_commit"])
     args = ap.parse_args(argv)
     cfg = dict(QUICK if args.quick else FULL)
     for k in cfg:
@@ -474,6 +573,12 @@ def main(argv=None) -> int:
         log("bench: --jobs 1 against --jobs 2")
         (jd, jl), = parse_cases(cfg["jobs_case"])
         res["jobs"] = bench_jobs(jd, jl, tmp, cfg["repeat"])
+        log("bench: per-stage split of the library path")
+        (sd, sl), = parse_cases(cfg["split_case"])
+        res["split"] = bench_split(sd, sl, tmp)
+        if cfg["baseline_cases"]:
+            log(f"bench: before/after against {cfg['baseline_commit']}")
+            res["before_after"] = bench_before_after(parse_cases(cfg["baseline_cases"]), cfg["baseline_commit"], tmp)
     res["loadavg_end"] = loadavg()
     res["total_s"] = round(time.perf_counter() - t0, 1)
     res["targets"] = targets(res)

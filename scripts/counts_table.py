@@ -1,42 +1,85 @@
 """Regenerate the README's counts table: 1 DOF up to 6 links, 2 DOF up to 9, 3 DOF up to 11.
 
     python scripts/counts_table.py [--jobs 2]
+    python scripts/counts_table.py --db A.sqlite [--db B.sqlite ...]   # tabulate existing atlases
 
-Enumerates into a temporary SQLite atlas with the library (the same code as `grm-atlas
-enumerate`) and prints a Markdown table of GRMs per (dof, links): total, disjointed, jointed,
-jump-over capable.
+Without --db it enumerates into a temporary SQLite atlas with the library (the same code as
+`grm-atlas enumerate`). It prints a Markdown table of GRMs per (dof, links): total, disjointed,
+jointed, multi-jointed (every composition has two or more jointed units, i.e. jointed MTL pairs),
+jump-over capable. With several --db the rows of all of them are printed (sizes present in more
+than one atlas must agree).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
+
+from sqlalchemy import text
 
 from atlas.enumerate import enumerate_grms
 from atlas.store import atlas as A
 from atlas.store.db import open_store
 
 SIZES = [(1, 6), (2, 9), (3, 11)]
+COLS = ("total", "disjointed", "jointed", "multi_jointed", "jump_over")
+
+
+def multi_jointed(store) -> Counter:
+    """(dof, links) -> GRMs all of whose compositions have at least two jointed units."""
+    q = text("SELECT g.id, g.dof, g.links, d.data FROM grms g JOIN decompositions d ON d.grm_id = g.id ORDER BY g.id")
+    every: dict[int, list] = {}
+    with store.engine.connect() as con:
+        for gid, dof, links, data in con.execute(q):
+            k = sum(1 for m in json.loads(data)["mtls"] if m["kind"] == "jointed")
+            e = every.setdefault(gid, [dof, links, True])
+            e[2] = e[2] and k >= 2
+    out = Counter()
+    for dof, links, ok in every.values():
+        out[(dof, links)] += ok
+    return out
+
+
+def rows_of(store) -> list[dict]:
+    mj = multi_jointed(store)
+    rows = A.counts(store)
+    for r in rows:
+        r["multi_jointed"] = mj[(r["dof"], r["links"])]
+    return rows
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--db", action="append", help="tabulate this existing atlas instead of enumerating (repeatable)")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        store = open_store(str(Path(tmp) / "atlas.sqlite"), create=True)
-        t0 = time.perf_counter()
-        for dof, links in SIZES:
-            A.add_records(store, enumerate_grms(dof, links, jobs=args.jobs))
-        rows = A.counts(store)
-        dt = time.perf_counter() - t0
-    print("| DOF | links | total | disjointed | jointed | jump-over capable |")
-    print("|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        print(f"| {r['dof']} | {r['links']} | {r['total']} | {r['disjointed']} | {r['jointed']} | {r['jump_over']} |")
-    tot = {k: sum(r[k] for r in rows) for k in ("total", "disjointed", "jointed", "jump_over")}
-    print(f"| all | | {tot['total']} | {tot['disjointed']} | {tot['jointed']} | {tot['jump_over']} |")
+    t0 = time.perf_counter()
+    rows: dict[tuple, dict] = {}
+    if args.db:
+        for db in args.db:
+            for r in rows_of(open_store(db)):
+                key = (r["dof"], r["links"])
+                if key in rows and any(rows[key][c] != r[c] for c in COLS):
+                    raise SystemExit(f"counts_table: {db} disagrees with an earlier atlas at {key}: {r} vs {rows[key]}")
+                rows[key] = r
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            store = open_store(str(Path(tmp) / "atlas.sqlite"), create=True)
+            for dof, links in SIZES:
+                A.add_records(store, enumerate_grms(dof, links, jobs=args.jobs))
+            rows = {(r["dof"], r["links"]): r for r in rows_of(store)}
+            store.engine.dispose()
+    dt = time.perf_counter() - t0
+    print("| DOF | links | total | disjointed | jointed | every composition 2+ jointed units | jump-over capable |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for key in sorted(rows):
+        r = rows[key]
+        print(f"| {r['dof']} | {r['links']} | " + " | ".join(str(r[c]) for c in COLS) + " |")
+    tot = {c: sum(r[c] for r in rows.values()) for c in COLS}
+    print("| all | | " + " | ".join(str(tot[c]) for c in COLS) + " |")
     print(f"\n({dt:.1f} s)")
 
 
