@@ -301,10 +301,10 @@ class Generator:
         else:
             self.cut_singular += k
 
-    def subtree(self, prefix: tuple[int, ...] = (), residue: int = 0, modulus: int = 1) -> Iterator[tuple[int, ...]]:
-        """Every uncut candidate that extends ``prefix`` (a non-decreasing tuple that fits) by a
-        next item whose index is ``residue`` modulo ``modulus`` (the prefix itself, if complete,
-        belongs to residue 0)."""
+    def subtree(self, prefix: tuple[int, ...] = (), lo: int | None = None, step: int = 1) -> Iterator[tuple[int, ...]]:
+        """Every uncut candidate that extends ``prefix`` (a non-decreasing tuple that fits); with
+        ``lo``, only those whose next item index is one of lo, lo + step, lo + 2 step, ... (the
+        prefix then is not complete)."""
         n = self.n
         reach = [0] * (n + 1)
         width = sum(self.widths[i] for i in prefix)
@@ -313,18 +313,22 @@ class Generator:
         for i in prefix:
             why = self._why_cut(prev, i, reach)
             if why:
-                if residue == 0:  # the whole subtree is cut: counted once
+                if lo is None:
                     self._cut(why, prefix[-1], width, cost)
+                else:  # only this piece's share of the subtree
+                    for j in range(lo, len(self.costs), step):
+                        c = cost + self.costs[j]
+                        if c > self.budget:
+                            break
+                        w = width + self.widths[j]
+                        if w <= n:
+                            self._cut(why, j, w, c)
                 return
             prev = i
-        if width == n:
-            if residue == 0:
-                yield tuple(prefix)
-            return
-        start = prefix[-1] if prefix else 0
-        if modulus > 1:
-            start += (residue - start) % modulus
-        yield from self._rec(list(prefix), start, width, cost, reach, modulus)
+        if lo is None:
+            yield from self._rec(list(prefix), prefix[-1] if prefix else 0, width, cost, reach)
+        else:
+            yield from self._rec(list(prefix), lo, width, cost, reach, step)
 
     def _rec(self, chosen, start, width, cost, reach, step=1):
         n, budget = self.n, self.budget
@@ -360,38 +364,64 @@ class Generator:
             if w <= self.n:
                 yield prefix + (i,), w, c
 
-    def partition(self, count: int) -> list[list[tuple[tuple[int, ...], int, int]]]:
+    def partition(self, count: int) -> list[list[tuple]]:
         """The stream split into ``count`` disjoint parts of about equal size, as lists of pieces
-        (prefix, residue, modulus) for :meth:`subtree`; deterministic.
+        ``(prefix, lo, step)`` for :meth:`subtree`; deterministic.
 
-        Each leading item's subtree size is known without walking it (:class:`Completions`);
-        the subtrees are dealt largest first to the least loaded part, and one too large for a
-        part alone is dealt by its second item's index modulo ``count``, one residue per part."""
+        Subtree sizes are known without walking them (:class:`Completions`). A subtree too large
+        for one part is split: its children one by one while they are large (items are sorted by
+        cost, so the large ones come first), recursively, then the tail of small children dealt
+        by index modulo ``count``, one residue per part. The pieces are dealt largest first to
+        the least loaded part."""
         comp = self.completions
-        n, budget = self.n, self.budget
+        n, budget, N = self.n, self.budget, len(self.costs)
         total = comp.count(0, n, budget)
         big = max(1, total // (2 * count))
+        small = max(1, big // count)
+        pieces: list[tuple[int, tuple]] = []
+        dealt: list[tuple[float, tuple]] = []  # (size share, piece) for the residue classes
+
+        def split(prefix, width, cost):
+            j = prefix[-1] if prefix else 0
+            covered = 0
+            while j < N:
+                c = cost + self.costs[j]
+                if c > budget:
+                    return
+                w = width + self.widths[j]
+                if w <= n:
+                    size = comp.count(j, n - w, budget - c)
+                    if size <= small:
+                        break
+                    if size > big and w < n:
+                        split(prefix + (j,), w, c)
+                    else:
+                        pieces.append((size, (prefix + (j,), None, 1)))
+                    covered += size
+                j += 1
+            if j >= N:
+                return
+            rest = comp.count(j, n - width, budget - cost) if prefix or j else total
+            # the children from j on: the multisets extending prefix whose next index is >= j
+            for r in range(count):
+                if j + r < N:
+                    dealt.append((rest / count, (prefix, j + r, count)))
+
+        split((), 0, 0)
         out: list[list] = [[] for _ in range(count)]
-        loads = [0] * count
-        small = []
-        for (i,), w, c in self.children((), 0, 0):
-            size = comp.count(i, n - w, budget - c)
-            if size > big and w < n:
-                for r in range(count):
-                    k = (r + i) % count
-                    out[k].append(((i,), r, count))
-                    loads[k] += size / count
-            else:
-                small.append((size, i))
-        small.sort(key=lambda x: (-x[0], x[1]))
-        heap = [(loads[k], k) for k in range(count)]
+        heap = [(0.0, k) for k in range(count)]
+        # residue classes first, round robin (they are of equal size), then the rest largest first
+        for idx, (share, piece) in enumerate(dealt):
+            k = idx % count
+            out[k].append(piece)
+            heap[k] = (heap[k][0] + share, k)
         heapq.heapify(heap)
-        for size, i in small:
+        for size, piece in sorted(pieces, key=lambda x: (-x[0], x[1][0])):
             load, k = heapq.heappop(heap)
-            out[k].append(((i,), 0, 1))
+            out[k].append(piece)
             heapq.heappush(heap, (load + size, k))
         for ps in out:
-            ps.sort()
+            ps.sort(key=lambda p: (p[0], -1 if p[1] is None else p[1]))
         return out
 
 
@@ -687,8 +717,8 @@ def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_j
     st = Stats()
     T = st.seconds
     t_start = _clock()
-    for prefix, residue, modulus in _partition(n, budget, params.units, kind, shard_count)[shard_index]:
-        for idx in gen.subtree(prefix, residue, modulus):
+    for prefix, lo, step in _partition(n, budget, params.units, kind, shard_count)[shard_index]:
+        for idx in gen.subtree(prefix, lo, step):
             its = [items[i].item for i in idx]
             sup = [s for i in idx for s in items[i].supports]
             if only and all(isinstance(it, Disjointed) for it in its):
