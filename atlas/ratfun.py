@@ -330,8 +330,16 @@ def _as_poly(fr: "FR", lcm: dict) -> dict:
     return out, c
 
 
-def _factor_terms(terms: dict) -> "FR":
-    """Factor a polynomial given as {mono: int} into a normalised FR (sympy's factor_list)."""
+try:  # FLINT's multivariate factoring: ~20x faster than sympy's on the enumerator's sums
+    import flint as _flint
+except ImportError:  # pragma: no cover - python-flint is a dependency; sympy is the fallback
+    _flint = None
+
+
+def _factor_terms(terms: dict, use_flint: bool | None = None) -> "FR":
+    """Factor a polynomial given as {mono: int} into a normalised FR, with python-flint
+    (fmpz_mpoly.factor) when it is installed, else sympy's factor_list. The factorisation into
+    normalised irreducibles is unique, so both give the same FR."""
     names = sorted({n for m in terms for n, _ in m})
     if not names:
         return FR(Fraction(sum(terms.values())))
@@ -342,12 +350,20 @@ def _factor_terms(terms: dict) -> "FR":
         for n, e in m:
             v[idx[n]] = e
         rep[tuple(v)] = c
-    P = sympy.Poly.from_dict(rep, *[symbol(n) for n in names], domain="ZZ")
-    coeff, facs = P.factor_list()
+    if use_flint is None:
+        use_flint = _flint is not None
+    if use_flint:
+        P = _flint.fmpz_mpoly_ctx.get(tuple(names), "lex").from_dict(rep)
+        coeff, facs = P.factor()
+        facs = [(fp.to_dict().items(), e) for fp, e in facs]
+    else:
+        P = sympy.Poly.from_dict(rep, *[symbol(n) for n in names], domain="ZZ")
+        coeff, facs = P.factor_list()
+        facs = [(fp.terms(), e) for fp, e in facs]
     out = FR(Fraction(int(coeff)))
-    for fp, e in facs:
+    for fterms, e in facs:
         t = {}
-        for monom, c in fp.terms():
+        for monom, c in fterms:
             t[tuple((names[i], int(x)) for i, x in enumerate(monom) if x)] = int(c)
         out = out * (_from_terms(t) ** int(e))
     return out

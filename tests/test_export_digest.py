@@ -35,3 +35,18 @@ def test_export_identical_with_two_jobs(tmp_path):
     ok("enumerate", "--dof", "3", "--max-links", 12, "--db", db, "--quiet", "--jobs", 2)
     out = ok("export", "--db", db, "--format", "json").stdout_bytes
     assert hashlib.sha256(out).hexdigest() == DIGESTS[("3", 12, ())]
+
+
+def test_flint_and_sympy_factor_alike():
+    """atlas.ratfun factors sums with python-flint; sympy's factor_list gives the same normalised
+    factorisation (unique factorisation), here on products of known irreducibles."""
+    from atlas.ratfun import _factor_terms, _pmul
+
+    x = lambda n: {((n, 1),): 1}
+    f1 = {(("e_3_9", 1), ("e_6_7", 1)): 1, (("e_8_7", 1),): -1}  # e_3_9*e_6_7 - e_8_7
+    f2 = {(("e_6_7", 1),): 2, (): 3}  # 2*e_6_7 + 3
+    polys = [f1, f2, _pmul(f1, f2), _pmul(_pmul(f1, f1), x("e_10_2")), {k: -3 * v for k, v in _pmul(f2, x("e_3_9")).items()}]
+    for p in polys:
+        a, b = _factor_terms(p, use_flint=True), _factor_terms(p, use_flint=False)
+        assert a.key() == b.key() and a.text() == b.text()
+    assert _factor_terms(_pmul(f1, f2), use_flint=True).text() == "(2*e_6_7 + 3)*(e_3_9*e_6_7 - e_8_7)"
