@@ -221,6 +221,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
         "candidates": stats.candidates,
         "invalid_singular": stats.invalid_singular,
         "invalid_repeated_input": stats.invalid_repeated_input,
+        "cut_repeated_input": stats.cut_repeated_input,
+        "cut_singular": stats.cut_singular,
         "duplicates_removed": found - len(keys),
         "distinct": len(keys),
         "new": report.new,
@@ -232,6 +234,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
         emit_json(summary)
         return
     click.echo(
+        f"{summary['cut_repeated_input'] + summary['cut_singular']} multisets cut while generated "
+        f"({summary['cut_repeated_input']} repeat a direct drive, {summary['cut_singular']} structurally singular); "
         f"{summary['candidates']} candidates, {summary['invalid_singular']} singular, "
         f"{summary['invalid_repeated_input']} with a repeated input, {summary['duplicates_removed']} duplicates removed: "
         f"{summary['distinct']} distinct GRMs ({summary['new']} new, {summary['already_present']} already present) "
