@@ -1,0 +1,85 @@
+"""The candidate stream (issue 12): what generation cuts is what composing would reject, the
+counts add up to every multiset, and the shard parts partition the stream exactly."""
+from __future__ import annotations
+
+import itertools
+from collections import Counter
+
+import pytest
+
+from atlas.enumerate import Completions, Generator, _hall_ok, evaluate_candidate, mtl_items
+
+CASES = [(2, 8), (3, 10), (4, 12)]
+
+
+def _all_multisets(n, items, budget):
+    """Brute force: every non-decreasing index tuple of total width n and cost <= budget."""
+    out = []
+
+    def rec(start, width, cost, chosen):
+        if width == n:
+            out.append(tuple(chosen))
+            return
+        for i in range(start, len(items)):
+            c = cost + items[i].cost
+            w = width + items[i].item.width
+            if c <= budget and w <= n:
+                rec(i, w, c, chosen + [i])
+
+    rec(0, 0, 0, [])
+    return out
+
+
+@pytest.mark.parametrize("n,links", CASES)
+def test_cuts_are_exactly_the_rejected(n, links):
+    budget = links - (n + 1)
+    items = mtl_items(n, budget)
+    every = _all_multisets(n, items, budget)
+    gen = Generator(n, items, budget)
+    kept = list(gen.subtree())
+    assert Completions(items, n, budget).count(0, n, budget) == len(every)
+    assert gen.cut_repeated_input + gen.cut_singular + len(kept) == len(every)
+    assert len(set(kept)) == len(kept) and set(kept) <= set(every)
+    why = Counter()
+    for idx in set(every) - set(kept):
+        its = [items[i].item for i in idx]
+        sup = [s for i in idx for s in items[i].supports]
+        # a cut multiset is refused by the checks that run after composing, too
+        status = evaluate_candidate(n, its, sup).status
+        assert status in ("singular", "repeated_input"), (idx, status)
+        why[status] += 1
+    assert why["repeated_input"] == gen.cut_repeated_input
+    # every kept multiset satisfies Hall's condition on the reaches
+    assert all(_hall_ok([s for i in idx for s in items[i].supports], n) for idx in kept)
+
+
+@pytest.mark.parametrize("n,links", CASES + [(3, 12)])
+@pytest.mark.parametrize("count", [1, 3, 8, 64])
+def test_parts_partition_the_stream(n, links, count):
+    budget = links - (n + 1)
+    items = mtl_items(n, budget)
+    whole = Generator(n, items, budget)
+    ref = list(whole.subtree())
+    seen = []
+    cut_r = cut_s = 0
+    for part in whole.partition(count):
+        g = Generator(n, items, budget)
+        for piece in part:
+            seen += list(g.subtree(*piece))
+        cut_r += g.cut_repeated_input
+        cut_s += g.cut_singular
+    assert sorted(seen) == sorted(ref)
+    assert (cut_r, cut_s) == (whole.cut_repeated_input, whole.cut_singular)
+
+
+def test_completions_match_brute_force_on_suffixes():
+    n, budget = 3, 6
+    items = mtl_items(n, budget)
+    comp = Completions(items, n, budget)
+    for i, w, b in itertools.product(range(0, len(items), max(1, len(items) // 25)), range(n + 1), range(budget + 1)):
+        brute = 0
+        for k in range(w + 1):
+            for combo in itertools.combinations_with_replacement(range(i, len(items)), k):
+                if sum(items[j].item.width for j in combo) == w and sum(items[j].cost for j in combo) <= b:
+                    brute += 1
+        assert comp.count(i, w, b) == brute, (i, w, b)
