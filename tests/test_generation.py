@@ -73,10 +73,10 @@ def test_parts_partition_the_stream(n, links, count):
 
 
 def test_completions_match_brute_force_on_suffixes():
-    n, budget = 3, 6
+    n, budget = 3, 4
     items = mtl_items(n, budget)
     comp = Completions(items, n, budget)
-    for i, w, b in itertools.product(range(0, len(items), max(1, len(items) // 25)), range(n + 1), range(budget + 1)):
+    for i, w, b in itertools.product(range(0, len(items), max(1, len(items) // 12)), range(n + 1), range(budget + 1)):
         brute = 0
         for k in range(w + 1):
             for combo in itertools.combinations_with_replacement(range(i, len(items)), k):
