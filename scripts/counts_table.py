@@ -2,6 +2,7 @@
 
     python scripts/counts_table.py [--jobs 2]
     python scripts/counts_table.py --db A.sqlite [--db B.sqlite ...]   # tabulate existing atlases
+    python scripts/counts_table.py --enumerate 3:16 [--jobs 2]          # counts only, no database
 
 Without --db it enumerates into a temporary SQLite atlas with the library (the same code as
 `grm-atlas enumerate`). It prints a Markdown table of GRMs per (dof, links): total, disjointed,
@@ -51,14 +52,44 @@ def rows_of(store) -> list[dict]:
     return rows
 
 
+def counts_only(dof: int, links: int, jobs: int) -> list[dict]:
+    """The table's rows from the enumerator's shard results, folded as they arrive (a few flags per
+    key, no records kept and no database): for sizes whose atlas would not fit the time at hand."""
+    from atlas.enumerate import Params, iter_parts, tasks_for
+
+    flags: dict[str, list] = {}  # key -> [dof, links, has an all-disjointed composition, every one 2+ jointed, jump-over]
+    for recs, _st in iter_parts(tasks_for(Params((dof,), links), jobs, 16 * jobs), jobs):
+        for r in recs.values():
+            disj = any(d["all_disjointed"] for d in r.decompositions)
+            multi = all(sum(1 for m in d["mtls"] if m["kind"] == "jointed") >= 2 for d in r.decompositions)
+            f = flags.get(r.key)
+            if f is None:
+                flags[r.key] = [r.dof, r.links, disj, multi, bool(r.jump_over)]
+            else:
+                f[2], f[3] = f[2] or disj, f[3] and multi
+    rows: dict[tuple, dict] = {}
+    for d, l, disj, multi, jump in flags.values():
+        r = rows.setdefault((d, l), {"dof": d, "links": l, **{c: 0 for c in COLS}})
+        r["total"] += 1
+        r["disjointed"] += disj
+        r["jointed"] += not disj
+        r["multi_jointed"] += multi
+        r["jump_over"] += jump
+    return [rows[k] for k in sorted(rows)]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--db", action="append", help="tabulate this existing atlas instead of enumerating (repeatable)")
+    ap.add_argument("--enumerate", dest="size", metavar="DOF:LINKS", help="count this size without a database")
     args = ap.parse_args()
     t0 = time.perf_counter()
     rows: dict[tuple, dict] = {}
-    if args.db:
+    if args.size:
+        d, l = map(int, args.size.split(":"))
+        rows = {(r["dof"], r["links"]): r for r in counts_only(d, l, args.jobs)}
+    elif args.db:
         for db in args.db:
             for r in rows_of(open_store(db)):
                 key = (r["dof"], r["links"])
