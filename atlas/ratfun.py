@@ -128,9 +128,32 @@ class FR:
 
     # -- renaming: name -> (new name, flipped); a flipped symbol s becomes 1/t
     def rename(self, mapping: dict) -> "FR":
-        out = FR(self.c)
+        c = self.c
+        f: dict = {}
+
+        def put(k, e):
+            v = f.get(k, 0) + e
+            if v:
+                f[k] = v
+            else:
+                f.pop(k, None)
+
         for poly, e in self.f.items():
-            out = out * (_rename_poly(poly, mapping) ** e)
+            if len(poly) == 1 and poly[0][1] == 1 and len(poly[0][0]) == 1 and poly[0][0][0][1] == 1:
+                # a single ratio symbol (most factors): renamed, inverted when flipped
+                name = poly[0][0][0][0]
+                new, flip = mapping.get(name, (name, False))
+                put(((((new, 1),), 1),), -e if flip else e)
+                continue
+            names = _poly_names(poly)
+            r = _rename_poly_cached(poly, tuple(mapping.get(nm, (nm, False)) for nm in names))
+            if e != 1:
+                r = r ** e
+            c = c * r.c
+            for k, v in r.f.items():
+                put(k, v)
+        out = FR.__new__(FR)
+        out.c, out.f = c, f if c else {}
         return out
 
     # -- views
@@ -199,6 +222,18 @@ def _from_terms(terms: dict) -> FR:
             out = out * FR.var(name, e)
         return out
     return FR(Fraction(c), {poly: 1})
+
+
+@lru_cache(maxsize=65536)
+def _poly_names(poly: Poly) -> tuple:
+    return tuple(sorted({name for mono, _ in poly for name, _e in mono}))
+
+
+@lru_cache(maxsize=65536)
+def _rename_poly_cached(poly: Poly, targets: tuple) -> FR:
+    """_rename_poly with the mapping given as the targets of _poly_names(poly), in order (the
+    result is shared: callers must not change it)."""
+    return _rename_poly(poly, dict(zip(_poly_names(poly), targets)))
 
 
 def _rename_poly(poly: Poly, mapping: dict) -> FR:
@@ -295,8 +330,16 @@ def _as_poly(fr: "FR", lcm: dict) -> dict:
     return out, c
 
 
-def _factor_terms(terms: dict) -> "FR":
-    """Factor a polynomial given as {mono: int} into a normalised FR (sympy's factor_list)."""
+try:  # FLINT's multivariate factoring: ~20x faster than sympy's on the enumerator's sums
+    import flint as _flint
+except ImportError:  # pragma: no cover - python-flint is a dependency; sympy is the fallback
+    _flint = None
+
+
+def _factor_terms(terms: dict, use_flint: bool | None = None) -> "FR":
+    """Factor a polynomial given as {mono: int} into a normalised FR, with python-flint
+    (fmpz_mpoly.factor) when it is installed, else sympy's factor_list. The factorisation into
+    normalised irreducibles is unique, so both give the same FR."""
     names = sorted({n for m in terms for n, _ in m})
     if not names:
         return FR(Fraction(sum(terms.values())))
@@ -307,12 +350,20 @@ def _factor_terms(terms: dict) -> "FR":
         for n, e in m:
             v[idx[n]] = e
         rep[tuple(v)] = c
-    P = sympy.Poly.from_dict(rep, *[symbol(n) for n in names], domain="ZZ")
-    coeff, facs = P.factor_list()
+    if use_flint is None:
+        use_flint = _flint is not None
+    if use_flint:
+        P = _flint.fmpz_mpoly_ctx.get(tuple(names), "lex").from_dict(rep)
+        coeff, facs = P.factor()
+        facs = [(fp.to_dict().items(), e) for fp, e in facs]
+    else:
+        P = sympy.Poly.from_dict(rep, *[symbol(n) for n in names], domain="ZZ")
+        coeff, facs = P.factor_list()
+        facs = [(fp.terms(), e) for fp, e in facs]
     out = FR(Fraction(int(coeff)))
-    for fp, e in facs:
+    for fterms, e in facs:
         t = {}
-        for monom, c in fp.terms():
+        for monom, c in fterms:
             t[tuple((names[i], int(x)) for i, x in enumerate(monom) if x)] = int(c)
         out = out * (_from_terms(t) ** int(e))
     return out
