@@ -91,6 +91,52 @@ _MAIN_PID: int | None = None
 # signals received while enumerate runs: the handler raises at once, and the loop checks this
 # too, because an exception raised inside a weakref callback or __del__ is printed and dropped
 _STOP: list[int] = []
+# from the first signal, the command has this long to end before the watchdog ends the process
+STOP_DEADLINE = 1.6
+
+
+_RAISED: list[float] = []  # when the handler raised
+# set while the main process forks (the pool starting its workers), see _before_fork
+_FORKING: list[bool] = []
+_PENDING: list[int] = []
+
+
+def _raise_for(signum):
+    """The exception a stop signal raises in the main process: once (a second Ctrl-C must not cut
+    the unwinding short), again only if the first one seems lost (raised inside a __del__)."""
+    now = time.monotonic()
+    if not _STOP:
+        _start_watchdog()
+    _STOP.append(signum)
+    if _FORKING:
+        # inside os.fork()'s at-fork hooks: an exception raised there is dropped, and the lock
+        # a hook was to release (logging's) stays held; delivered again once the fork is done
+        _PENDING.append(signum)
+        return
+    if _RAISED and now - _RAISED[-1] < 0.3:
+        return
+    _RAISED.append(now)
+    raise _Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _before_fork():
+    if os.getpid() == _MAIN_PID:
+        _FORKING.append(True)
+
+
+def _after_fork_in_parent():
+    if os.getpid() != _MAIN_PID or not _FORKING:
+        return
+    _FORKING.pop()
+    if _PENDING and not _FORKING:
+        import threading
+
+        sig = _PENDING[0]
+        _PENDING.clear()
+        # from a thread: the handler then runs in the main thread's own code, not in this hook
+        t = threading.Timer(0.002, os.kill, (os.getpid(), sig))
+        t.daemon = True
+        t.start()
 
 
 def _on_term(signum, frame):
@@ -100,8 +146,7 @@ def _on_term(signum, frame):
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
-    _STOP.append(signum)
-    raise _Terminated()
+    _raise_for(signum)
 
 
 def _check_stop():
@@ -109,11 +154,43 @@ def _check_stop():
         raise _Terminated() if _STOP[0] == signal.SIGTERM else KeyboardInterrupt()
 
 
+def _kill_children():
+    """Worker processes still alive (a pool cut short while it was starting them)."""
+    import multiprocessing
+
+    for ch in multiprocessing.active_children():
+        ch.kill()
+
+
+def _start_watchdog():
+    """The guarantee that a stop signal ends the process within about 2 s: if the orderly way
+    (mark the run, stop the workers, exit 130) has not finished by STOP_DEADLINE, end the worker
+    processes and the process itself. Every committed transaction is whole (SQLite and
+    PostgreSQL commit atomically); the run then stays `running`, and the next enumerate marks it
+    interrupted."""
+    import threading
+
+    def fire():
+        try:
+            _kill_children()
+            sys.stderr.write("grm-atlas: interrupted; stopped forcibly; what was written is whole; "
+                             "run the same command again to complete it\n")
+            sys.stderr.flush()
+        finally:
+            os._exit(130)
+
+    t = threading.Timer(STOP_DEADLINE, fire)
+    t.daemon = True
+    t.start()
+
+
 def _after_fork_in_child():
     """A worker process forked while enumerate runs gets SIGTERM's default action and ignores
     SIGINT. A Python-level handler in a pool worker can lose the signal (it arrives just before
     the worker blocks on the task queue's lock, and the handler never runs), and Pool.terminate()
     then waits for that worker for ever."""
+    _FORKING.clear()
+    _PENDING.clear()
     try:
         if signal.getsignal(signal.SIGTERM) is _on_term:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -124,7 +201,7 @@ def _after_fork_in_child():
 
 
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_after_fork_in_child)
+    os.register_at_fork(before=_before_fork, after_in_parent=_after_fork_in_parent, after_in_child=_after_fork_in_child)
 
 
 def _set_signal(signum, handler):
@@ -138,8 +215,41 @@ def _set_signal(signum, handler):
 def _on_int(signum, frame):
     if os.getpid() != _MAIN_PID:
         return  # workers ignore Ctrl-C: the main process stops them
-    _STOP.append(signum)
-    raise KeyboardInterrupt
+    _raise_for(signum)
+
+
+def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
+    """After SIGINT / SIGTERM: mark the run, stop the workers, say so, exit 130. Write
+    transactions defer the signals (Store.session), so nothing is half-written here; the mark
+    waits at most 1 s for another writer, else the run stays `running` for the next run to mark."""
+    _set_signal(signal.SIGTERM, signal.SIG_IGN)  # a second signal must not cut the bookkeeping short
+    _set_signal(signal.SIGINT, signal.SIG_IGN)
+    marked = done
+    if run_id is not None and not done:
+        try:
+            A.finish_run(store, run_id, "interrupted", stats.to_json(), timeout=1.0)
+            marked = True
+        except GRMError:
+            pass
+    if parts is not None:
+        parts.close()  # a suspended local pool: terminate its workers now, not at exit
+    if done:
+        msg = "grm-atlas: interrupted after the run had finished; the atlas is complete for it"
+    elif marked:
+        msg = "grm-atlas: interrupted; what was written is whole; run the same command again to complete it"
+    else:
+        msg = ("grm-atlas: interrupted; what was written is whole, but another process holds the database, so "
+               "the run stays 'running'; run the same command again to complete it")
+    click.echo(msg, err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    _kill_children()
+    if sys.stdout is sys.__stdout__ and sys.stderr is sys.__stderr__:
+        # the command owns the process (it is not run inside another program, e.g. a test's
+        # CliRunner): everything is committed and the workers are stopped, so skip the
+        # interpreter's teardown, which alone can take most of the 2 s on a loaded machine
+        os._exit(130)
+    sys.exit(130)
 
 
 @click.command("enumerate")
@@ -157,21 +267,27 @@ def _on_int(signum, frame):
 @quiet_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards, db, quiet, fmt):
-    """Enumerate every GRM up to --max-links links and store it in the atlas (new ones only)."""
+    """Enumerate every GRM up to --max-links links and store it in the atlas (new ones only).
+
+    SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
+    interrupted; every transaction is whole, and running the same command again completes it."""
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
-    store = open_store(db, create=True)
-    run_id = A.start_run(store, "enumerate", params.to_json())
     global _MAIN_PID
     _MAIN_PID = os.getpid()
-    _STOP.clear()
+    for state in (_STOP, _RAISED, _FORKING, _PENDING):
+        state.clear()
+    # installed before the database is opened: from here on a signal always ends in exit 130
     old_term = _set_signal(signal.SIGTERM, _on_term)
     old_int = _set_signal(signal.SIGINT, _on_int)
+    store = run_id = parts = None
     stats = Stats()
     report = A.WriteReport()
     keys: dict[str, tuple[int, int]] = {}
     t0 = time.perf_counter()
     status = "failed"
     try:
+        store = open_store(db, create=True)
+        run_id = A.start_run(store, "enumerate", params.to_json())
         names = []
         for k in ("IU", "TU", "JU"):
             names += unit_names(unit_set, k)
@@ -179,7 +295,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
         tasks = tasks_for(params, jobs, shards)
         with progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
             held = []
-            for recs, st in iter_parts(tasks, jobs, scheduler):
+            parts = iter_parts(tasks, jobs, scheduler)
+            for recs, st in parts:
                 stats.merge(st)
                 if params.jointed == "only":
                     # a key is jointed only if no shard found an all-disjointed composition of it:
@@ -197,46 +314,42 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
                 keys.setdefault(r.key, (r.dof, r.links))
             A.add_records(store, recs_all, run_id, report)
         _check_stop()
+        elapsed = time.perf_counter() - t0
+        found = stats.candidates - stats.invalid_singular - stats.invalid_repeated_input
+        summary = {
+            "database": describe_url(store.url),
+            "params": params.to_json(),
+            "candidates": stats.candidates,
+            "invalid_singular": stats.invalid_singular,
+            "invalid_repeated_input": stats.invalid_repeated_input,
+            "duplicates_removed": found - len(keys),
+            "distinct": len(keys),
+            "new": report.new,
+            "already_present": len(keys) - report.new,
+            "seconds": round(elapsed, 3),
+        }
+        A.finish_run(store, run_id, "done", summary)
         status = "done"
+        if fmt == "json":
+            emit_json(summary)
+        else:
+            click.echo(
+                f"{summary['candidates']} candidates, {summary['invalid_singular']} singular, "
+                f"{summary['invalid_repeated_input']} with a repeated input, {summary['duplicates_removed']} duplicates removed: "
+                f"{summary['distinct']} distinct GRMs ({summary['new']} new, {summary['already_present']} already present) "
+                f"in {elapsed:.1f} s -> {summary['database']}"
+            )
     except (KeyboardInterrupt, _Terminated):
-        status = "interrupted"
-        _set_signal(signal.SIGTERM, signal.SIG_IGN)  # a second signal must not cut the bookkeeping short
-        _set_signal(signal.SIGINT, signal.SIG_IGN)
-        A.finish_run(store, run_id, status, stats.to_json())
-        click.echo("grm-atlas: interrupted; what was written is whole; run the same command again to complete it", err=True)
-        sys.exit(130)
+        _end_interrupted(store, run_id, stats, parts, status == "done")
     finally:
-        _set_signal(signal.SIGTERM, old_term)
-        _set_signal(signal.SIGINT, old_int)
-        if status == "failed":
-            try:
-                A.finish_run(store, run_id, "failed", None)
-            except Exception:
-                pass
-    elapsed = time.perf_counter() - t0
-    found = stats.candidates - stats.invalid_singular - stats.invalid_repeated_input
-    summary = {
-        "database": describe_url(store.url),
-        "params": params.to_json(),
-        "candidates": stats.candidates,
-        "invalid_singular": stats.invalid_singular,
-        "invalid_repeated_input": stats.invalid_repeated_input,
-        "duplicates_removed": found - len(keys),
-        "distinct": len(keys),
-        "new": report.new,
-        "already_present": len(keys) - report.new,
-        "seconds": round(elapsed, 3),
-    }
-    A.finish_run(store, run_id, "done", summary)
-    if fmt == "json":
-        emit_json(summary)
-        return
-    click.echo(
-        f"{summary['candidates']} candidates, {summary['invalid_singular']} singular, "
-        f"{summary['invalid_repeated_input']} with a repeated input, {summary['duplicates_removed']} duplicates removed: "
-        f"{summary['distinct']} distinct GRMs ({summary['new']} new, {summary['already_present']} already present) "
-        f"in {elapsed:.1f} s -> {summary['database']}"
-    )
+        if not _STOP:  # after a stop signal they stay ignored until the process has exited
+            if status == "failed" and run_id is not None:
+                try:
+                    A.finish_run(store, run_id, "failed", None, timeout=5.0)
+                except Exception:
+                    pass
+            _set_signal(signal.SIGTERM, old_term)
+            _set_signal(signal.SIGINT, old_int)
 
 
 # ------------------------------------------------------------------ counts
@@ -248,6 +361,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 def counts_command(db, fmt):
     """Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over)."""
     store = open_store(db)
+    warn_incomplete(store)
     rows = A.counts(store)
     if fmt == "json":
         emit_json(rows)
@@ -295,6 +409,7 @@ def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit
     """List GRMs of the atlas that pass the filters."""
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_store(db)
+    warn_incomplete(store)
     recs = [A.row_to_record(r) for r in A.query(store, f)]
     if fmt == "json":
         emit_json([_summary(r) for r in recs])
@@ -422,19 +537,33 @@ def latex_matrix(rows) -> str:
 # ------------------------------------------------------------------ verify
 
 
+def warn_incomplete(store) -> None:
+    """A warning on stderr when the atlas holds an interrupted (or still running) run."""
+    msg = A.incomplete_warning(store)
+    if msg:
+        click.echo(msg, err=True)
+
+
 @click.command("verify")
 @filter_options
 @db_option
 @quiet_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, quiet, fmt):
-    """Re-solve every stored GRM with Tsai's method and compare; exit 1 on any mismatch."""
+    """Re-derive everything stored and compare; exit 1 on any difference.
+
+    Per GRM: the key from the graph, the matrix (Tsai's solution, each decomposition's unit-by-unit
+    evaluation, entry classes), each decomposition (recomposed: the same GRM and link mapping),
+    no decomposition missing for the finished runs that cover it, the jointed and jump-over flags
+    and records. Without filters also each finished run's counts. Joints and inputs are numbered
+    as in the paper: joint 2, input 5 (the input link)."""
+    from ..store.verify import verify_atlas
+
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_store(db)
-    problems, n = [], 0
-    for row in A.query(store, f):
-        problems += A.verify_record(A.row_to_record(row))
-        n += 1
+    warn_incomplete(store)
+    rep = verify_atlas(store, f)
+    problems, n = rep.problems, rep.checked
     if fmt == "json":
         emit_json({"checked": n, "problems": problems, "ok": not problems})
     else:

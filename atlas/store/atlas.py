@@ -10,7 +10,7 @@ from fractions import Fraction
 from typing import Iterable, Iterator
 
 import sympy
-from sqlalchemy import Integer, func, select
+from sqlalchemy import Integer, bindparam, func, insert, select, update
 from sqlalchemy.orm import selectinload
 
 from .. import units as catalogue
@@ -51,12 +51,58 @@ def start_run(store: Store, command: str, params: dict) -> int:
         return r.id
 
 
-def finish_run(store: Store, run_id: int, status: str, stats: dict | None) -> None:
-    with store.session(write=True) as s:
+def finish_run(store: Store, run_id: int, status: str, stats: dict | None, timeout: float | None = None) -> None:
+    """Record how a run ended; ``timeout``: how long to wait for another writer's lock."""
+    with store.session(write=True, timeout=timeout) as s:
         r = s.get(Run, run_id)
         r.status = status
         r.finished_at = _now()
         r.stats = dumps(stats) if stats is not None else None
+
+
+def _covers(a: dict, b: dict) -> bool:
+    """Run parameters a produce every GRM and decomposition that b does."""
+    return (
+        a.get("units") == b.get("units") and a.get("jointed") == b.get("jointed")
+        and set(b.get("dofs", [])) <= set(a.get("dofs", [])) and a.get("max_links", 0) >= b.get("max_links", 0)
+    )
+
+
+def incomplete_runs(session) -> list[Run]:
+    """Enumerate runs marked `interrupted` or `running` that no later finished run covers (same
+    unit set and jointed choice, every DOF, at least as many links): the atlas may lack part of
+    what they were to write. A run that ended by SIGKILL stays `running`, and so does one that
+    is writing right now."""
+    runs = list(session.scalars(select(Run).where(Run.command == "enumerate").order_by(Run.id)))
+    out = []
+    for r in runs:
+        if r.status not in ("interrupted", "running"):
+            continue
+        p = json.loads(r.params)
+        if not any(x.id > r.id and x.status == "done" and _covers(json.loads(x.params), p) for x in runs):
+            out.append(r)
+    return out
+
+
+def run_command_line(r: Run) -> str:
+    """The enumerate command line a run was started with (what completes it when re-run)."""
+    p = json.loads(r.params)
+    d = p.get("dofs") or []
+    dof = str(d[0]) if len(d) == 1 else f"{d[0]}-{d[-1]}" if d else "?"
+    extra = "".join(f" --{k} {p[k]}" for k, dflt in (("units", "published"), ("jointed", "any")) if p.get(k, dflt) != dflt)
+    return f"grm-atlas enumerate --dof {dof} --max-links {p.get('max_links')}{extra}"
+
+
+def incomplete_warning(store: Store) -> str | None:
+    """One line for stderr when the atlas holds an interrupted or running run, else None."""
+    with store.session() as s:
+        runs = incomplete_runs(s)
+    if not runs:
+        return None
+    desc = "; ".join(f"run {r.id} ({run_command_line(r)}) is {r.status}" for r in runs[:3])
+    more = f"; and {len(runs) - 3} more" if len(runs) > 3 else ""
+    return (f"grm-atlas: warning: the atlas may be incomplete: {desc}{more} "
+            "(run the same command again to complete it)")
 
 
 def sync_units(store: Store, names: Iterable[str]) -> None:
@@ -78,38 +124,120 @@ def _digest(d: dict) -> str:
     return hashlib.sha256(dumps(d).encode()).hexdigest()[:32]
 
 
-def _new_row(rec: GRMRecord, run_id: int | None) -> GRMRow:
-    row = GRMRow(
-        key=rec.key, dof=rec.dof, links=rec.links, gear_pairs=rec.gear_pairs, jointed=rec.jointed,
-        jump_over=rec.jump_over_capable, pattern=rec.pattern, graph=dumps(rec.graph), run_id=run_id,
-    )
-    for r, rowtxt in enumerate(rec.structure_matrix):
-        for c, t in enumerate(rowtxt):
-            cls = rec.entry_classes[r][c] if rec.entry_classes else entry_class(t)  # the enumerator knows them
-            row.entries.append(EntryRow(row=r + 1, col=c, expr=t, cls=cls))
-    for i, j in enumerate(rec.jump_over):
-        row.jump_overs.append(JumpOverRow(ordinal=i, joint=j["joint"], input=j["input"], data=dumps(j)))
-    return row
+def _new_row(rec: GRMRecord, run_id: int | None) -> dict:
+    """The grms row of a record not yet stored (its id comes from the database)."""
+    return {
+        "key": rec.key, "dof": rec.dof, "links": rec.links, "gear_pairs": rec.gear_pairs, "jointed": rec.jointed,
+        "jump_over": rec.jump_over_capable, "pattern": rec.pattern, "graph": dumps(rec.graph), "run_id": run_id,
+    }
 
 
-def _add_decompositions(row: GRMRow, decs: list[dict], have: set[str]) -> int:
-    added = 0
-    for d in decs:
-        dg = _digest(d)
-        if dg in have:
-            continue
-        have.add(dg)
-        row.decompositions.append(DecompositionRow(digest=dg, text=d["text"], all_disjointed=d["all_disjointed"], data=dumps(d)))
-        added += 1
-    units = {u.unit for u in row.units}
-    for d in decs:
+@dataclass
+class _Prepared:
+    """A record turned into row values before its write transaction opens, so that the
+    transaction (and the time it holds the write lock) is only the database work."""
+
+    rec: GRMRecord
+    decs: list[tuple[str, dict]]  # (digest, row values) in the record's order, one per digest
+    units: list[str]  # units of its decompositions, in order of first use
+    row: dict | None = None  # grms values, for a record that turns out to be new
+    entries: list[dict] | None = None
+    jump_overs: list[dict] | None = None
+
+
+def _prepare(rec: GRMRecord) -> _Prepared:
+    decs, seen, units = [], set(), {}
+    for d in rec.decompositions:
+        data = dumps(d)
+        dg = hashlib.sha256(data.encode()).hexdigest()[:32]  # _digest, without dumping twice
+        if dg not in seen:
+            seen.add(dg)
+            decs.append((dg, {"digest": dg, "text": d["text"], "all_disjointed": d["all_disjointed"], "data": data}))
         for m in d["mtls"]:
             for p in m["placements"]:
-                if p["unit"] not in units:
-                    units.add(p["unit"])
-                    row.units.append(GRMUnitRow(unit=p["unit"]))
-    row.jointed = not any(x.all_disjointed for x in row.decompositions)
-    return added
+                units.setdefault(p["unit"], None)
+    return _Prepared(rec, decs, list(units))
+
+
+def _fill_new(p: _Prepared, run_id: int | None) -> None:
+    rec = p.rec
+    p.row = _new_row(rec, run_id)
+    p.entries = [
+        # the enumerator knows the classes; a record read from elsewhere gets them recomputed
+        {"row": r + 1, "col": c, "expr": t, "cls": rec.entry_classes[r][c] if rec.entry_classes else entry_class(t)}
+        for r, rowtxt in enumerate(rec.structure_matrix)
+        for c, t in enumerate(rowtxt)
+    ]
+    p.jump_overs = [{"ordinal": i, "joint": j["joint"], "input": j["input"], "data": dumps(j)} for i, j in enumerate(rec.jump_over)]
+
+
+def _chunks(seq: list, n: int = 400):
+    # bounded IN lists: SQLite allows at most 999 parameters per statement before 3.32
+    for i in range(0, len(seq), n):
+        yield seq[i : i + n]
+
+
+def _write_batch(conn, batch: list[_Prepared], run_id: int | None, rep: "WriteReport") -> None:
+    """One transaction's worth of records, with Core executemany: one INSERT per table.
+
+    Rows are inserted in the order of the batch (ids follow it, as they did with the ORM): a new
+    key gets its grms row, entries, decompositions, units and jump-overs; a key already stored
+    gains only the decompositions (and units) it lacks, and its jointed flag is recomputed."""
+    G, E, D, U, J = (m.__table__ for m in (GRMRow, EntryRow, DecompositionRow, GRMUnitRow, JumpOverRow))
+    keys = list(dict.fromkeys(p.rec.key for p in batch))
+    ids: dict[str, int] = {}
+    flag: dict[int, bool] = {}  # grm id -> jointed as stored
+    for part in _chunks(keys):
+        for k, gid, jointed in conn.execute(select(G.c.key, G.c.id, G.c.jointed).where(G.c.key.in_(part))):
+            ids[k] = gid
+            flag[gid] = bool(jointed)
+    have_decs: dict[int, dict[str, bool]] = {}  # grm id -> digest -> all_disjointed
+    have_units: dict[int, set[str]] = {}
+    for part in _chunks(list(ids.values())):
+        for gid, dg, ad in conn.execute(select(D.c.grm_id, D.c.digest, D.c.all_disjointed).where(D.c.grm_id.in_(part))):
+            have_decs.setdefault(gid, {})[dg] = bool(ad)
+        for gid, u in conn.execute(select(U.c.grm_id, U.c.unit).where(U.c.grm_id.in_(part))):
+            have_units.setdefault(gid, set()).add(u)
+
+    new: dict[str, _Prepared] = {}  # the first record of each key not stored yet
+    for p in batch:
+        if p.rec.key not in ids and p.rec.key not in new:
+            if p.row is None:
+                _fill_new(p, run_id)
+            new[p.rec.key] = p
+    if new:
+        conn.execute(insert(G), [p.row for p in new.values()])
+        for part in _chunks(list(new)):
+            for k, gid in conn.execute(select(G.c.key, G.c.id).where(G.c.key.in_(part))):
+                ids[k] = gid
+                flag[gid] = new[k].row["jointed"]
+    entries, jumps, decs, units = [], [], [], []
+    for p in batch:
+        gid = ids[p.rec.key]
+        if new.get(p.rec.key) is p:
+            rep.new += 1
+            entries += [dict(e, grm_id=gid) for e in p.entries]
+            jumps += [dict(j, grm_id=gid) for j in p.jump_overs]
+        else:
+            rep.present += 1
+        hd = have_decs.setdefault(gid, {})
+        for dg, row in p.decs:
+            if dg not in hd:
+                hd[dg] = row["all_disjointed"]
+                decs.append(dict(row, grm_id=gid))
+                rep.decompositions_added += 1
+        hu = have_units.setdefault(gid, set())
+        for u in p.units:
+            if u not in hu:
+                hu.add(u)
+                units.append({"grm_id": gid, "unit": u})
+    for table, rows in ((E, entries), (D, decs), (U, units), (J, jumps)):
+        if rows:
+            conn.execute(insert(table), rows)
+    # jointed: none of its decompositions, stored or new, is all-disjointed
+    fix = [{"b_id": gid, "b_jointed": not any(hd.values())} for gid, hd in have_decs.items() if flag[gid] != (not any(hd.values()))]
+    if fix:
+        conn.execute(update(G).where(G.c.id == bindparam("b_id")).values(jointed=bindparam("b_jointed")), fix)
 
 
 @dataclass
@@ -120,38 +248,28 @@ class WriteReport:
 
 
 def add_records(store: Store, records: Iterable[GRMRecord], run_id: int | None = None, report: WriteReport | None = None) -> WriteReport:
-    """Insert records in batched transactions; a key already stored only gains missing
-    decompositions. A kill between batches leaves every committed batch whole."""
+    """Insert records in batched transactions (at most BATCH records each); a key already stored
+    only gains missing decompositions. A kill between batches leaves every committed batch whole,
+    and SIGINT / SIGTERM wait for the transaction in progress to end (Store.session)."""
     rep = report or WriteReport()
-    batch: list[GRMRecord] = []
+    batch: list[_Prepared] = []
 
     def flush():
         if not batch:
             return
+        for p in batch:
+            _fill_new(p, run_id)  # before the transaction: most records of a batch are new
+        part = WriteReport()
         with store.session(write=True) as s:
-            keys = [r.key for r in batch]
-            existing = {
-                g.key: g
-                for g in s.scalars(
-                    select(GRMRow).where(GRMRow.key.in_(keys)).options(selectinload(GRMRow.decompositions), selectinload(GRMRow.units))
-                )
-            }
-            for rec in batch:
-                row = existing.get(rec.key)
-                if row is None:
-                    row = _new_row(rec, run_id)
-                    s.add(row)
-                    existing[rec.key] = row
-                    rep.new += 1
-                    rep.decompositions_added += _add_decompositions(row, rec.decompositions, set())
-                else:
-                    rep.present += 1
-                    have = {d.digest for d in row.decompositions}
-                    rep.decompositions_added += _add_decompositions(row, rec.decompositions, have)
+            _write_batch(s.connection(), batch, run_id, part)
+        # counted once committed: a rolled-back batch adds nothing to the report
+        rep.new += part.new
+        rep.present += part.present
+        rep.decompositions_added += part.decompositions_added
         batch.clear()
 
     for rec in records:
-        batch.append(rec)
+        batch.append(_prepare(rec))
         if len(batch) >= BATCH:
             flush()
     flush()

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -78,6 +80,69 @@ DRIVER_PACKAGES = {
 }
 
 
+# ------------------------------------------------------------------ signals and write transactions
+
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
+# the handlers that deferred_signals() replaced, outermost first (for a process forked meanwhile)
+_HELD: list[dict] = []
+
+
+@contextmanager
+def deferred_signals():
+    """SIGINT and SIGTERM received inside the block are delivered when it ends, as if they came
+    then (to whatever handler was in place before, Python's defaults included).
+
+    A write transaction runs inside this: a handler that raises (KeyboardInterrupt, or the CLI's
+    SIGTERM handler) must never fire in the middle of SQLAlchemy's or the driver's bookkeeping.
+    If it does, the rollback or the return of the connection to the pool can be skipped, the
+    connection keeps SQLite's write lock, and the next write of the same process (marking the
+    run interrupted) waits the whole busy timeout and fails with `database is locked`.
+    Python runs signal handlers in the main thread only, so elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+
+    def hold(signum, frame):
+        got.append(signum)
+
+    old = {}
+    for sig in _DEFERRED:
+        prev = signal.getsignal(sig)
+        if prev is None:  # a handler not installed from Python: leave it alone
+            continue
+        old[sig] = prev
+        signal.signal(sig, hold)
+    _HELD.append(old)
+    try:
+        yield
+    finally:
+        _HELD.pop()
+        for sig, prev in old.items():
+            signal.signal(sig, prev)
+        for sig in dict.fromkeys(got):
+            signal.raise_signal(sig)
+
+
+def _restore_in_child():
+    """A process forked inside deferred_signals() (a pool restarting a worker from its thread)
+    gets the handlers of before, not the one that only records."""
+    if _HELD:
+        for sig, prev in _HELD[0].items():
+            try:
+                signal.signal(sig, prev)
+            except (ValueError, OSError):  # pragma: no cover
+                pass
+        _HELD.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_restore_in_child)
+
+
+# SQLite waits this long for another writer's lock (busy timeout); a write may ask for less
+BUSY_TIMEOUT = 60.0
+
 # key of the PostgreSQL advisory lock that serializes the atlas's write transactions
 PG_WRITE_LOCK = 0x67726D2D61746C  # "grm-atl"
 
@@ -99,10 +164,24 @@ class Store:
         self.WriteSession = sessionmaker(engine.execution_options(atlas_write=True), expire_on_commit=False)
 
     @contextmanager
-    def session(self, write: bool = False):
+    def session(self, write: bool = False, timeout: float | None = None):
         """One transaction: committed on success, rolled back on any error (nothing half-written).
-        ``write=True`` for a transaction that writes."""
-        s: Session = (self.WriteSession if write else self.Session)()
+        ``write=True`` for a transaction that writes: SIGINT and SIGTERM then wait until it has
+        ended (deferred_signals); ``timeout`` is how long it may wait for the write lock held by
+        another connection (default BUSY_TIMEOUT)."""
+        if not write:
+            with self._transaction(self.Session) as s:
+                yield s
+            return
+        maker = self.WriteSession
+        if timeout is not None:
+            maker = sessionmaker(self.engine.execution_options(atlas_write=True, atlas_timeout=timeout), expire_on_commit=False)
+        with deferred_signals(), self._transaction(maker) as s:
+            yield s
+
+    @contextmanager
+    def _transaction(self, maker):
+        s: Session = maker()
         try:
             yield s
             s.commit()
@@ -122,7 +201,7 @@ class Store:
 def _engine(url: str) -> Engine:
     try:
         if url.startswith("sqlite"):
-            eng = create_engine(url, connect_args={"timeout": 60})
+            eng = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT})
 
             @event.listens_for(eng, "connect")
             def _pragmas(dbapi_conn, _):
@@ -135,7 +214,12 @@ def _engine(url: str) -> Engine:
 
             @event.listens_for(eng, "begin")
             def _begin(conn):
-                conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get("atlas_write") else "BEGIN")
+                opts = conn.get_execution_options()
+                # every transaction sets its wait, so a short one (the run's final mark after a
+                # signal) does not stay on the pooled connection
+                ms = int(1000 * opts.get("atlas_timeout", BUSY_TIMEOUT))
+                conn.exec_driver_sql(f"PRAGMA busy_timeout = {ms}")
+                conn.exec_driver_sql("BEGIN IMMEDIATE" if opts.get("atlas_write") else "BEGIN")
 
             return eng
         eng = create_engine(url, pool_pre_ping=True)
@@ -147,7 +231,11 @@ def _engine(url: str) -> Engine:
                 # migrations) queue on one transaction-scoped advisory lock, so concurrent writers
                 # wait for each other instead of failing on a key (grms.key, units.name) both
                 # inserted; reads never wait
-                if conn.get_execution_options().get("atlas_write"):
+                opts = conn.get_execution_options()
+                if opts.get("atlas_write"):
+                    if "atlas_timeout" in opts:  # this transaction only (set_config ..., true)
+                        ms = int(1000 * opts["atlas_timeout"])
+                        conn.exec_driver_sql(f"SELECT set_config('lock_timeout', '{ms}ms', true)")
                     conn.exec_driver_sql(f"SELECT pg_advisory_xact_lock({PG_WRITE_LOCK})")
 
         return eng
@@ -216,7 +304,8 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
         raise GRMError(f"database {describe_url(url)} holds no atlas yet: run `grm-atlas enumerate` on it first")
     if version is None or version < target:
         try:
-            migrations.upgrade(eng.execution_options(atlas_write=True), version)
+            with deferred_signals():
+                migrations.upgrade(eng.execution_options(atlas_write=True), version)
         except SQLAlchemyError as exc:
             eng.dispose()
             raise db_error(exc, url) from None
