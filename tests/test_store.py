@@ -536,3 +536,94 @@ def test_postgresql_same_code(tmp_path_factory):
         eng = create_engine(PG_URL)
         models.Base.metadata.drop_all(eng)
         eng.dispose()
+
+
+# ------------------------------------------------------------------ bulk writes, signals, lock waits
+
+
+def test_ids_follow_the_records_order(tmp_path, recs_2_7):
+    """Core executemany writes keep the ORM's order: grms ids in the order of the records,
+    decompositions in the order of the records and of each record's list."""
+    store = new_store(tmp_path)
+    shuffled = recs_2_7[1::2] + recs_2_7[::2]
+    A.add_records(store, shuffled)
+    db = tmp_path / "a.sqlite"
+    assert [k for (k,) in sql(db, "SELECT key FROM grms ORDER BY id")] == [r.key for r in shuffled]
+    got = [(k, t) for k, t in sql(db, "SELECT g.key, d.text FROM decompositions d JOIN grms g ON g.id = d.grm_id ORDER BY d.id")]
+    assert got == [(r.key, d["text"]) for r in shuffled for d in r.decompositions]
+    entries = sql(db, "SELECT g.key, e.row, e.col, e.expr FROM matrix_entries e JOIN grms g ON g.id = e.grm_id ORDER BY e.rowid")
+    assert entries == [(r.key, i + 1, j, t) for r in shuffled for i, row in enumerate(r.structure_matrix) for j, t in enumerate(row)]
+
+
+def test_one_key_twice_in_one_batch(tmp_path, recs_3_10):
+    """A key met twice in one batch: one row, both decompositions, jointed from all of them."""
+    mixed = [r for r in recs_3_10 if len({d["all_disjointed"] for d in r.decompositions}) == 2]
+    parts = []
+    for r in mixed:
+        j = [d for d in r.decompositions if not d["all_disjointed"]]
+        parts.append(GRMRecord(r.key, r.dof, r.links, r.graph, r.structure_matrix, j, r.jump_over, r.entry_classes))
+    for r in mixed:
+        parts.append(GRMRecord(r.key, r.dof, r.links, r.graph, r.structure_matrix, r.decompositions, r.jump_over, r.entry_classes))
+    store = new_store(tmp_path)
+    rep = A.add_records(store, parts)
+    assert (rep.new, rep.present) == (len(mixed), len(mixed))
+    assert rep.decompositions_added == sum(len(r.decompositions) for r in mixed)
+    assert {k: v.to_json() for k, v in all_records(store).items()} == {r.key: r.to_json() for r in mixed}
+    with store.session() as s:
+        assert set(s.scalars(select(GRMRow.jointed))) == {False}
+
+
+def test_a_signal_inside_a_write_transaction_waits_for_its_end(tmp_path, recs_2_7, monkeypatch):
+    """SIGINT arriving inside add_records' transaction: the batch commits whole, the
+    KeyboardInterrupt comes after it, and the next write of the process does not wait for a lock."""
+    import signal as sig
+    import time
+
+    store = new_store(tmp_path)
+    real = A._write_batch
+    seen = {}
+
+    def write_then_signal(conn, batch, run_id, rep):
+        real(conn, batch, run_id, rep)
+        os.kill(os.getpid(), sig.SIGINT)  # delivered now, handled ... after the commit
+        time.sleep(0.05)
+        seen["inside"] = True
+
+    monkeypatch.setattr(A, "_write_batch", write_then_signal)
+    old = sig.signal(sig.SIGINT, sig.default_int_handler)  # a background shell may ignore SIGINT
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            A.add_records(store, recs_2_7)
+        assert sig.getsignal(sig.SIGINT) is sig.default_int_handler  # put back
+    finally:
+        sig.signal(sig.SIGINT, old)
+    assert seen == {"inside": True}
+    assert table_sizes(store)["grms"] == len(recs_2_7)  # one batch (BATCH 500), committed whole
+    monkeypatch.setattr(A, "_write_batch", real)
+    run = A.start_run(store, "enumerate", {"dofs": [2], "max_links": 7, "units": "published", "jointed": "any"})
+    t = time.monotonic()
+    A.finish_run(store, run, "interrupted", None, timeout=1.0)
+    assert time.monotonic() - t < 1.0
+
+
+def test_finish_run_waits_only_its_timeout(tmp_path):
+    """Another connection holds the write lock: the short final mark gives up after its timeout
+    with one clear error, and the next transaction has the long wait again."""
+    import time
+
+    store = new_store(tmp_path)
+    run = A.start_run(store, "enumerate", {"dofs": [2], "max_links": 7, "units": "published", "jointed": "any"})
+    other = sqlite3.connect(tmp_path / "a.sqlite", isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        t = time.monotonic()
+        with pytest.raises(GRMError, match="database is locked"):
+            A.finish_run(store, run, "interrupted", None, timeout=0.3)
+        assert 0.25 < time.monotonic() - t < 1.5
+    finally:
+        other.execute("ROLLBACK")
+        other.close()
+    with store.session() as s:  # a read transaction sets the default wait back
+        assert s.connection().exec_driver_sql("PRAGMA busy_timeout").scalar() == 60000
+    A.finish_run(store, run, "interrupted", None)
+    assert sql(tmp_path / "a.sqlite", "SELECT status FROM runs") == [("interrupted",)]

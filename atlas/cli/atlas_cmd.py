@@ -17,7 +17,7 @@ from ..exprs import parse
 from ..model import GRMError
 from ..pattern import parse_pattern
 from ..store import atlas as A
-from ..store.db import describe_url, open_store
+from ..store.db import _restore_in_child, describe_url, open_store
 from .common import emit_json
 
 # ------------------------------------------------------------------ shared options
@@ -95,48 +95,79 @@ _STOP: list[int] = []
 STOP_DEADLINE = 1.6
 
 
-_RAISED: list[float] = []  # when the handler raised
-# set while the main process forks (the pool starting its workers), see _before_fork
-_FORKING: list[bool] = []
-_PENDING: list[int] = []
+_RAISED: list[float] = []  # when the handler raised (or set the raise for the next safe line)
 
 
-def _raise_for(signum):
-    """The exception a stop signal raises in the main process: once (a second Ctrl-C must not cut
-    the unwinding short), again only if the first one seems lost (raised inside a __del__)."""
+def _raise_for(signum, frame):
+    """Stop the main process's work: raise KeyboardInterrupt (SIGINT) or _Terminated (SIGTERM),
+    once (a second Ctrl-C must not cut the unwinding short), again only if the first seems lost.
+
+    Only where an exception propagates as raised: in the project's own code, or while the main
+    thread waits for the workers. A handler runs wherever the interpreter is, and an exception
+    raised in a library's code that a C extension called back (pynauty reading an attribute of
+    its Graph), in an at-fork hook or in a __del__ is dropped or turned into another error. Then
+    the raise waits, through a trace function, for the next line of the project's own code."""
     now = time.monotonic()
     if not _STOP:
         _start_watchdog()
     _STOP.append(signum)
-    if _FORKING:
-        # inside os.fork()'s at-fork hooks: an exception raised there is dropped, and the lock
-        # a hook was to release (logging's) stays held; delivered again once the fork is done
-        _PENDING.append(signum)
-        return
     if _RAISED and now - _RAISED[-1] < 0.3:
         return
     _RAISED.append(now)
-    raise _Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+    exc = _Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+    if frame is None or _safe(frame):
+        raise exc()
+
+    def tracer(f, event, arg):
+        if os.getpid() != _MAIN_PID:  # a worker forked meanwhile inherited the trace function
+            sys.settrace(None)
+            return None
+        if event in ("call", "line") and _safe(f):
+            sys.settrace(None)
+            raise exc()
+        return tracer
+
+    f = frame
+    while f is not None:  # the frames running now, and (settrace) those they call
+        f.f_trace = tracer
+        f = f.f_back
+    sys.settrace(tracer)
+
+
+def _safe(frame) -> bool:
+    """Whether an exception raised in this frame reaches its callers as it is."""
+    code = frame.f_code
+    if code in _UNSAFE or code.co_name == "__del__":
+        return False
+    mod = frame.f_globals.get("__name__", "")
+    if mod.startswith("atlas."):
+        return True
+    # the main thread waiting for a worker's result (Pool.imap_unordered, Dask's as_completed)
+    return mod == "threading" and code.co_name == "wait"
 
 
 def _before_fork():
     if os.getpid() == _MAIN_PID:
-        _FORKING.append(True)
-
-
-def _after_fork_in_parent():
-    if os.getpid() != _MAIN_PID or not _FORKING:
-        return
-    _FORKING.pop()
-    if _PENDING and not _FORKING:
         import threading
 
-        sig = _PENDING[0]
-        _PENDING.clear()
-        # from a thread: the handler then runs in the main thread's own code, not in this hook
-        t = threading.Timer(0.002, os.kill, (os.getpid(), sig))
-        t.daemon = True
-        t.start()
+        _PARENT.clear()
+        if threading.current_thread() is threading.main_thread():
+            _PARENT.append((os.getpid(), _prctl()))
+
+
+_PARENT: list = []  # (pid, prctl) of the main process forking from its main thread
+
+
+def _prctl():
+    """libc's prctl on Linux (to tie a worker's life to the main process), else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):  # pragma: no cover
+        return None
 
 
 def _on_term(signum, frame):
@@ -146,7 +177,7 @@ def _on_term(signum, frame):
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
-    _raise_for(signum)
+    _raise_for(signum, frame)
 
 
 def _check_stop():
@@ -189,8 +220,16 @@ def _after_fork_in_child():
     SIGINT. A Python-level handler in a pool worker can lose the signal (it arrives just before
     the worker blocks on the task queue's lock, and the handler never runs), and Pool.terminate()
     then waits for that worker for ever."""
-    _FORKING.clear()
-    _PENDING.clear()
+    if _PARENT:
+        # a worker forked by the main thread dies with the main process, however that ends (a
+        # signal between the fork and the pool's bookkeeping can leave it untracked, an
+        # orphan that holds the output pipes open and waits for a task for ever). Not for the
+        # pool's own thread's forks: the signal follows the thread, which ends before its workers
+        pid, prctl = _PARENT.pop()
+        if prctl is not None:
+            prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+            if os.getppid() != pid:  # the main process is already gone
+                os._exit(1)
     try:
         if signal.getsignal(signal.SIGTERM) is _on_term:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -201,7 +240,7 @@ def _after_fork_in_child():
 
 
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(before=_before_fork, after_in_parent=_after_fork_in_parent, after_in_child=_after_fork_in_child)
+    os.register_at_fork(before=_before_fork, after_in_child=_after_fork_in_child)
 
 
 def _set_signal(signum, handler):
@@ -215,7 +254,11 @@ def _set_signal(signum, handler):
 def _on_int(signum, frame):
     if os.getpid() != _MAIN_PID:
         return  # workers ignore Ctrl-C: the main process stops them
-    _raise_for(signum)
+    _raise_for(signum, frame)
+
+
+# code where a raise would be dropped (at-fork hooks, the watchdog's thread)
+_UNSAFE = {f.__code__ for f in (_before_fork, _after_fork_in_child, _prctl, _kill_children, _start_watchdog, _restore_in_child)}
 
 
 def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
@@ -274,7 +317,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
     _MAIN_PID = os.getpid()
-    for state in (_STOP, _RAISED, _FORKING, _PENDING):
+    for state in (_STOP, _RAISED, _PARENT):
         state.clear()
     # installed before the database is opened: from here on a signal always ends in exit 130
     old_term = _set_signal(signal.SIGTERM, _on_term)
