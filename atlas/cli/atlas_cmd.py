@@ -12,7 +12,10 @@ from ..model import GRMError
 from .common import MAX_LIMIT, bounded, emit_json
 from .output import Column, Schema, field, fields_option, format_option, n_of_m, write_records
 
-# The heavy modules (sympy, SQLAlchemy, the enumerator) are imported inside the commands that use
+from ..store import atlas as A
+from ..store.db import _restore_in_child, describe_url, open_store
+
+# The heavy modules (sympy, networkx, the enumerator) are imported inside the commands that use
 # them, so that `grm-atlas counts` loads the store only (atlas.cli.main loads commands lazily).
 
 # ------------------------------------------------------------------ shared options
@@ -95,6 +98,83 @@ _MAIN_PID: int | None = None
 # signals received while enumerate runs: the handler raises at once, and the loop checks this
 # too, because an exception raised inside a weakref callback or __del__ is printed and dropped
 _STOP: list[int] = []
+# from the first signal, the command has this long to end before the watchdog ends the process
+STOP_DEADLINE = 1.6
+
+
+_RAISED: list[float] = []  # when the handler raised (or set the raise for the next safe line)
+
+
+def _raise_for(signum, frame):
+    """Stop the main process's work: raise KeyboardInterrupt (SIGINT) or _Terminated (SIGTERM),
+    once (a second Ctrl-C must not cut the unwinding short), again only if the first seems lost.
+
+    Only where an exception propagates as raised: in the project's own code, or while the main
+    thread waits for the workers. A handler runs wherever the interpreter is, and an exception
+    raised in a library's code that a C extension called back (pynauty reading an attribute of
+    its Graph), in an at-fork hook or in a __del__ is dropped or turned into another error. Then
+    the raise waits, through a trace function, for the next line of the project's own code."""
+    now = time.monotonic()
+    if not _STOP:
+        _start_watchdog()
+    _STOP.append(signum)
+    if _RAISED and now - _RAISED[-1] < 0.3:
+        return
+    _RAISED.append(now)
+    exc = _Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+    if frame is None or _safe(frame):
+        raise exc()
+
+    def tracer(f, event, arg):
+        if os.getpid() != _MAIN_PID:  # a worker forked meanwhile inherited the trace function
+            sys.settrace(None)
+            return None
+        if event in ("call", "line") and _safe(f):
+            sys.settrace(None)
+            raise exc()
+        return tracer
+
+    f = frame
+    while f is not None:  # the frames running now, and (settrace) those they call
+        f.f_trace = tracer
+        f = f.f_back
+    sys.settrace(tracer)
+
+
+def _safe(frame) -> bool:
+    """Whether an exception raised in this frame reaches its callers as it is."""
+    code = frame.f_code
+    if code in _UNSAFE or code.co_name == "__del__":
+        return False
+    mod = frame.f_globals.get("__name__", "")
+    if mod.startswith("atlas."):
+        return True
+    # the main thread waiting for a worker's result (Pool.imap_unordered, Dask's as_completed)
+    return mod == "threading" and code.co_name == "wait"
+
+
+def _before_fork():
+    if os.getpid() == _MAIN_PID:
+        import threading
+
+        _PARENT.clear()
+        if threading.current_thread() is threading.main_thread():
+            _PARENT.append((os.getpid(), _prctl()))
+
+
+_PARENT: list = []  # (pid, prctl) of the main process forking from its main thread
+
+
+def _prctl():
+    """libc's prctl on Linux (to tie a worker's life to the main process), else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):  # pragma: no cover
+        return None
 
 
 def _on_term(signum, frame):
@@ -104,8 +184,7 @@ def _on_term(signum, frame):
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
-    _STOP.append(signum)
-    raise _Terminated()
+    _raise_for(signum, frame)
 
 
 def _check_stop():
@@ -113,11 +192,51 @@ def _check_stop():
         raise _Terminated() if _STOP[0] == signal.SIGTERM else KeyboardInterrupt()
 
 
+def _kill_children():
+    """Worker processes still alive (a pool cut short while it was starting them)."""
+    import multiprocessing
+
+    for ch in multiprocessing.active_children():
+        ch.kill()
+
+
+def _start_watchdog():
+    """The guarantee that a stop signal ends the process within about 2 s: if the orderly way
+    (mark the run, stop the workers, exit 130) has not finished by STOP_DEADLINE, end the worker
+    processes and the process itself. Every committed transaction is whole (SQLite and
+    PostgreSQL commit atomically); the run then stays `running`, and the next enumerate marks it
+    interrupted."""
+    import threading
+
+    def fire():
+        try:
+            _kill_children()
+            sys.stderr.write("grm-atlas: interrupted; stopped forcibly; what was written is whole; "
+                             "run the same command again to complete it\n")
+            sys.stderr.flush()
+        finally:
+            os._exit(130)
+
+    t = threading.Timer(STOP_DEADLINE, fire)
+    t.daemon = True
+    t.start()
+
+
 def _after_fork_in_child():
     """A worker process forked while enumerate runs gets SIGTERM's default action and ignores
     SIGINT. A Python-level handler in a pool worker can lose the signal (it arrives just before
     the worker blocks on the task queue's lock, and the handler never runs), and Pool.terminate()
     then waits for that worker for ever."""
+    if _PARENT:
+        # a worker forked by the main thread dies with the main process, however that ends (a
+        # signal between the fork and the pool's bookkeeping can leave it untracked, an
+        # orphan that holds the output pipes open and waits for a task for ever). Not for the
+        # pool's own thread's forks: the signal follows the thread, which ends before its workers
+        pid, prctl = _PARENT.pop()
+        if prctl is not None:
+            prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+            if os.getppid() != pid:  # the main process is already gone
+                os._exit(1)
     try:
         if signal.getsignal(signal.SIGTERM) is _on_term:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -128,7 +247,7 @@ def _after_fork_in_child():
 
 
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_after_fork_in_child)
+    os.register_at_fork(before=_before_fork, after_in_child=_after_fork_in_child)
 
 
 def _set_signal(signum, handler):
@@ -142,8 +261,45 @@ def _set_signal(signum, handler):
 def _on_int(signum, frame):
     if os.getpid() != _MAIN_PID:
         return  # workers ignore Ctrl-C: the main process stops them
-    _STOP.append(signum)
-    raise KeyboardInterrupt
+    _raise_for(signum, frame)
+
+
+# code where a raise would be dropped (at-fork hooks, the watchdog's thread)
+_UNSAFE = {f.__code__ for f in (_before_fork, _after_fork_in_child, _prctl, _kill_children, _start_watchdog, _restore_in_child)}
+
+
+def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
+    """After SIGINT / SIGTERM: mark the run, stop the workers, say so, exit 130. Write
+    transactions defer the signals (Store.session), so nothing is half-written here; the mark
+    waits at most 1 s for another writer, else the run stays `running` for the next run to mark."""
+    _set_signal(signal.SIGTERM, signal.SIG_IGN)  # a second signal must not cut the bookkeeping short
+    _set_signal(signal.SIGINT, signal.SIG_IGN)
+    marked = done
+    if run_id is not None and not done:
+        try:
+            A.finish_run(store, run_id, "interrupted", stats.to_json(), timeout=1.0)
+            marked = True
+        except GRMError:
+            pass
+    if parts is not None:
+        parts.close()  # a suspended local pool: terminate its workers now, not at exit
+    if done:
+        msg = "grm-atlas: interrupted after the run had finished; the atlas is complete for it"
+    elif marked:
+        msg = "grm-atlas: interrupted; what was written is whole; run the same command again to complete it"
+    else:
+        msg = ("grm-atlas: interrupted; what was written is whole, but another process holds the database, so "
+               "the run stays 'running'; run the same command again to complete it")
+    click.echo(msg, err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    _kill_children()
+    if sys.stdout is sys.__stdout__ and sys.stderr is sys.__stderr__:
+        # the command owns the process (it is not run inside another program, e.g. a test's
+        # CliRunner): everything is committed and the workers are stopped, so skip the
+        # interpreter's teardown, which alone can take most of the 2 s on a loaded machine
+        os._exit(130)
+    sys.exit(130)
 
 
 @click.command("enumerate")
@@ -161,25 +317,29 @@ def _on_int(signum, frame):
 @quiet_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards, db, quiet, fmt):
-    """Enumerate every GRM up to --max-links links and store it in the atlas (new ones only)."""
+    """Enumerate every GRM up to --max-links links and store it in the atlas (new ones only).
+
+    SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
+    interrupted; every transaction is whole, and running the same command again completes it."""
     from ..enumerate import Params, Stats, iter_parts, merge, parse_dof, tasks_for, unit_names
-    from ..store import atlas as A
-    from ..store.db import describe_url, open_store
 
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
-    store = open_store(db, create=True)
-    run_id = A.start_run(store, "enumerate", params.to_json())
     global _MAIN_PID
     _MAIN_PID = os.getpid()
-    _STOP.clear()
+    for state in (_STOP, _RAISED, _PARENT):
+        state.clear()
+    # installed before the database is opened: from here on a signal always ends in exit 130
     old_term = _set_signal(signal.SIGTERM, _on_term)
     old_int = _set_signal(signal.SIGINT, _on_int)
+    store = run_id = parts = None
     stats = Stats()
     report = A.WriteReport()
     keys: dict[str, tuple[int, int]] = {}
     t0 = time.perf_counter()
     status = "failed"
     try:
+        store = open_store(db, create=True)
+        run_id = A.start_run(store, "enumerate", params.to_json())
         names = []
         for k in ("IU", "TU", "JU"):
             names += unit_names(unit_set, k)
@@ -187,7 +347,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
         tasks = tasks_for(params, jobs, shards)
         with progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
             held = []
-            for recs, st in iter_parts(tasks, jobs, scheduler):
+            parts = iter_parts(tasks, jobs, scheduler)
+            for recs, st in parts:
                 stats.merge(st)
                 if params.jointed == "only":
                     # a key is jointed only if no shard found an all-disjointed composition of it:
@@ -205,50 +366,46 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
                 keys.setdefault(r.key, (r.dof, r.links))
             A.add_records(store, recs_all, run_id, report)
         _check_stop()
+        elapsed = time.perf_counter() - t0
+        found = stats.candidates - stats.invalid_singular - stats.invalid_repeated_input
+        summary = {
+            "database": describe_url(store.url),
+            "params": params.to_json(),
+            "candidates": stats.candidates,
+            "invalid_singular": stats.invalid_singular,
+            "invalid_repeated_input": stats.invalid_repeated_input,
+            "cut_repeated_input": stats.cut_repeated_input,
+            "cut_singular": stats.cut_singular,
+            "duplicates_removed": found - len(keys),
+            "distinct": len(keys),
+            "new": report.new,
+            "already_present": len(keys) - report.new,
+            "seconds": round(elapsed, 3),
+        }
+        A.finish_run(store, run_id, "done", summary)
         status = "done"
+        if fmt == "json":
+            emit_json(summary)
+        else:
+            click.echo(
+                f"{summary['cut_repeated_input'] + summary['cut_singular']} multisets cut while generated "
+                f"({summary['cut_repeated_input']} repeat a direct drive, {summary['cut_singular']} structurally singular); "
+                f"{summary['candidates']} candidates, {summary['invalid_singular']} singular, "
+                f"{summary['invalid_repeated_input']} with a repeated input, {summary['duplicates_removed']} duplicates removed: "
+                f"{summary['distinct']} distinct GRMs ({summary['new']} new, {summary['already_present']} already present) "
+                f"in {elapsed:.1f} s -> {summary['database']}"
+            )
     except (KeyboardInterrupt, _Terminated):
-        status = "interrupted"
-        _set_signal(signal.SIGTERM, signal.SIG_IGN)  # a second signal must not cut the bookkeeping short
-        _set_signal(signal.SIGINT, signal.SIG_IGN)
-        A.finish_run(store, run_id, status, stats.to_json())
-        click.echo("grm-atlas: interrupted; what was written is whole; run the same command again to complete it", err=True)
-        sys.exit(130)
+        _end_interrupted(store, run_id, stats, parts, status == "done")
     finally:
-        _set_signal(signal.SIGTERM, old_term)
-        _set_signal(signal.SIGINT, old_int)
-        if status == "failed":
-            try:
-                A.finish_run(store, run_id, "failed", None)
-            except Exception:
-                pass
-    elapsed = time.perf_counter() - t0
-    found = stats.candidates - stats.invalid_singular - stats.invalid_repeated_input
-    summary = {
-        "database": describe_url(store.url),
-        "params": params.to_json(),
-        "candidates": stats.candidates,
-        "invalid_singular": stats.invalid_singular,
-        "invalid_repeated_input": stats.invalid_repeated_input,
-        "cut_repeated_input": stats.cut_repeated_input,
-        "cut_singular": stats.cut_singular,
-        "duplicates_removed": found - len(keys),
-        "distinct": len(keys),
-        "new": report.new,
-        "already_present": len(keys) - report.new,
-        "seconds": round(elapsed, 3),
-    }
-    A.finish_run(store, run_id, "done", summary)
-    if fmt == "json":
-        emit_json(summary)
-        return
-    click.echo(
-        f"{summary['cut_repeated_input'] + summary['cut_singular']} multisets cut while generated "
-        f"({summary['cut_repeated_input']} repeat a direct drive, {summary['cut_singular']} structurally singular); "
-        f"{summary['candidates']} candidates, {summary['invalid_singular']} singular, "
-        f"{summary['invalid_repeated_input']} with a repeated input, {summary['duplicates_removed']} duplicates removed: "
-        f"{summary['distinct']} distinct GRMs ({summary['new']} new, {summary['already_present']} already present) "
-        f"in {elapsed:.1f} s -> {summary['database']}"
-    )
+        if not _STOP:  # after a stop signal they stay ignored until the process has exited
+            if status == "failed" and run_id is not None:
+                try:
+                    A.finish_run(store, run_id, "failed", None, timeout=5.0)
+                except Exception:
+                    pass
+            _set_signal(signal.SIGTERM, old_term)
+            _set_signal(signal.SIGINT, old_int)
 
 
 # ------------------------------------------------------------------ counts
@@ -267,6 +424,7 @@ def counts_command(db, fmt, fields):
     from ..store.db import open_store
 
     store = open_store(db)
+    warn_incomplete(store)
     rows = A.counts(store)
     cols = COUNTS.select(fields)
     write_records(rows, cols, fmt, footer=counts_footer(rows, [c.name for c in cols]))
@@ -318,6 +476,7 @@ def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     cols = LIST.select(fields)
     store = open_store(db)
+    warn_incomplete(store)
     n = write_records((A.row_to_record(r) for r in A.query(store, f)), cols, fmt)
     click.echo(count_note(store, f, n), err=True)
 
@@ -444,22 +603,33 @@ def latex_matrix(rows) -> str:
 # ------------------------------------------------------------------ verify
 
 
+def warn_incomplete(store) -> None:
+    """A warning on stderr when the atlas holds an interrupted (or still running) run."""
+    msg = A.incomplete_warning(store)
+    if msg:
+        click.echo(msg, err=True)
+
+
 @click.command("verify")
 @filter_options
 @db_option
 @quiet_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, quiet, fmt):
-    """Re-solve every stored GRM with Tsai's method and compare; exit 1 on any mismatch."""
-    from ..store import atlas as A
-    from ..store.db import open_store
+    """Re-derive everything stored and compare; exit 1 on any difference.
+
+    Per GRM: the key from the graph, the matrix (Tsai's solution, each decomposition's unit-by-unit
+    evaluation, entry classes), each decomposition (recomposed: the same GRM and link mapping),
+    no decomposition missing for the finished runs that cover it, the jointed and jump-over flags
+    and records. Without filters also each finished run's counts. Joints and inputs are numbered
+    as in the paper: joint 2, input 5 (the input link)."""
+    from ..store.verify import verify_atlas
 
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_store(db)
-    problems, n = [], 0
-    for row in A.query(store, f):
-        problems += A.verify_record(A.row_to_record(row))
-        n += 1
+    warn_incomplete(store)
+    rep = verify_atlas(store, f)
+    problems, n = rep.problems, rep.checked
     if fmt == "json":
         emit_json({"checked": n, "problems": problems, "ok": not problems})
     else:

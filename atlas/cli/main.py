@@ -47,7 +47,7 @@ LAZY: dict[str, tuple[str, str]] = {
     "units": ("atlas.cli.units_cmd:units_command",
               "List the units: links, forward gain (matrix for JUs) and provenance."),
     "verify": ("atlas.cli.atlas_cmd:verify_command",
-               "Re-solve every stored GRM with Tsai's method and compare; exit 1 on any mismatch."),
+               "Re-derive everything stored and compare; exit 1 on any difference."),
 }
 
 
