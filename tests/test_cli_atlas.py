@@ -492,7 +492,7 @@ def test_export_jsonl_csv_and_filters(db310, all310):
 
 def test_verify_passes_and_filters(db310, all310):
     r = ok("verify", "--db", db310)
-    assert r.stdout.strip() == f"verified {len(all310)} GRMs: all agree with Tsai"
+    assert r.stdout.strip() == f"verified {len(all310)} GRMs: everything stored re-derives"
     r = ok("verify", "--db", db310, "--links", "9", "--quiet", "--format", "json")
     assert json.loads(r.stdout) == {"checked": sum(g["links"] == 9 for g in all310), "problems": [], "ok": True}
     r = ok("verify", "--db", db310, "--jump-over", "--unit", "JU-3")
@@ -508,7 +508,7 @@ def test_verify_detects_a_tampered_entry(tmp_path, db310, all310):
     r = invoke("verify", "--db", db)
     assert r.exit_code == 1
     assert g["key"] in r.stdout and "differs from Tsai" in r.stdout
-    assert "1 problems" in r.stdout.splitlines()[-1]
+    assert "1 with differences" in r.stdout.splitlines()[-1]
     r = invoke("verify", "--db", db, "--format", "json")
     assert r.exit_code == 1 and json.loads(r.stdout)["ok"] is False
     # an unreadable stored expression is a problem too, not a crash

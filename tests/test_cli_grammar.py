@@ -225,7 +225,8 @@ def test_verify_names_joint_and_input_link(db310, all310, tmp_path):
     sql(db, "UPDATE matrix_entries SET expr = expr || '*2' WHERE grm_id = ? AND row = ? AND col = ?", (gid, g["dof"], col))
     r = invoke("verify", "--db", db)
     assert r.exit_code == 1
-    assert f"{g['key']}: the entry of joint {g['dof']}, input {g['graph']['inputs'][col]} differs from Tsai's solution" in r.stdout
+    line = next(ln for ln in r.stdout.splitlines() if ln.startswith(f"{g['key']}: "))
+    assert f"the entry of joint {g['dof']}, input {g['graph']['inputs'][col]} differs from Tsai's solution" in line
 
 
 # ------------------------------------------------------------------ lazy loading

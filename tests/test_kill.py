@@ -97,7 +97,7 @@ def assert_opens_and_verifies(db) -> int:
     assert sql(db, "SELECT COUNT(*) FROM grms g WHERE (SELECT COUNT(*) FROM matrix_entries e WHERE e.grm_id = g.id) != g.dof * g.dof") == [(0,)]
     assert sql(db, "SELECT COUNT(*) FROM grms g WHERE NOT EXISTS (SELECT 1 FROM decompositions d WHERE d.grm_id = g.id)") == [(0,)]
     r = ok("verify", "--db", db)
-    assert r.stdout.strip() == f"verified {n} GRMs: all agree with Tsai"
+    assert r.stdout.strip() == f"verified {n} GRMs: everything stored re-derives"
     return n
 
 

@@ -35,7 +35,7 @@ def failing(db, *extra) -> list[str]:
     r = invoke("verify", "--db", db, *extra)
     assert r.exit_code == 1, (r.exit_code, r.stdout, r.stderr)
     lines = r.stdout.splitlines()
-    assert lines[-1].endswith(f"{len(lines) - 1} problems")
+    assert lines[-1].endswith(f"{len(lines) - 1} with differences")
     return lines[:-1]
 
 
@@ -46,7 +46,7 @@ def one_grm(db, where: str, params=()):
 def test_a_clean_atlas_verifies(db310):
     n = sql(db310, "SELECT COUNT(*) FROM grms")[0][0]
     r = ok("verify", "--db", db310)
-    assert r.stdout == f"verified {n} GRMs: all agree with Tsai\n"
+    assert r.stdout == f"verified {n} GRMs: everything stored re-derives\n"
     assert r.stderr == ""  # a finished run: no warning
 
 
@@ -98,8 +98,8 @@ def test_edited_matrix_entry_names_joint_and_input(db):
     line = failing(db)[0]
     where = f"joint {row}, input {inputs[col]}"
     assert line.startswith(f"{key}: ")
-    assert f"entry at {where} differs from Tsai's solution" in line
-    assert f"entry at {where} differs from its unit-by-unit evaluation" in line
+    assert f"the entry of {where} differs from Tsai's solution" in line
+    assert f"the entry of {where} differs from its unit-by-unit evaluation" in line
     # a deleted entry is named as missing (it would read back as 0)
     sql(db, "DELETE FROM matrix_entries WHERE grm_id = ? AND row = ? AND col = ?", (gid, row, col))
     assert f"matrix entries missing at {where}" in failing(db)[0]
@@ -110,7 +110,7 @@ def test_entry_class_and_canonical_text(db):
     inputs = json.loads(graph)["inputs"]
     row, col, expr = sql(db, "SELECT row, col, expr FROM matrix_entries WHERE grm_id = ? AND cls = 'can_vanish' LIMIT 1", (gid,))[0]
     sql(db, "UPDATE matrix_entries SET cls = 'monomial' WHERE grm_id = ? AND row = ? AND col = ?", (gid, row, col))
-    assert f"entry at joint {row}, input {inputs[col]} has class monomial, recomputed can_vanish" in failing(db)[0]
+    assert f"the entry of joint {row}, input {inputs[col]} has class monomial, recomputed can_vanish" in failing(db)[0]
 
 
 def test_wrong_key(db):

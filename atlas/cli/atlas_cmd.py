@@ -635,7 +635,7 @@ def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
     else:
         for p in problems:
             click.echo(p)
-        click.echo(f"verified {n} GRMs: {'all agree with Tsai' if not problems else f'{len(problems)} problems'}")
+        click.echo(f"verified {n} GRMs: {'everything stored re-derives' if not problems else f'{len(problems)} with differences'}")
     if problems:
         sys.exit(1)
 

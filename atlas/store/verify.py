@@ -163,7 +163,7 @@ def verify_row(row: GRMRow, runs: list[dict]) -> list[str]:
         for c in range(n):
             stray = {nm for poly in F[r][c].f for mono, _ in poly for nm, _ in mono} - set(names)
             if stray:
-                out.append(f"entry at {_where(graph, r, c)} names ratios that are no gear pair of the graph: {', '.join(sorted(stray))}")
+                out.append(f"the entry of {_where(graph, r, c)} names ratios that are no gear pair of the graph: {', '.join(sorted(stray))}")
     if any("names ratios" in p for p in out):
         return out
     pattern = " / ".join(" ".join("0" if t == "0" else "x" for t in rw) for rw in texts)
@@ -172,10 +172,10 @@ def verify_row(row: GRMRow, runs: list[dict]) -> list[str]:
     for r in range(n):
         for c in range(n):
             if F[r][c].text() != texts[r][c]:
-                out.append(f"entry at {_where(graph, r, c)} is not in the canonical factored form ({F[r][c].text()})")
+                out.append(f"the entry of {_where(graph, r, c)} is not in the canonical factored form ({F[r][c].text()})")
             cls = F[r][c].klass()
             if cells[(r, c)].cls != cls:
-                out.append(f"entry at {_where(graph, r, c)} has class {cells[(r, c)].cls}, recomputed {cls}")
+                out.append(f"the entry of {_where(graph, r, c)} has class {cells[(r, c)].cls}, recomputed {cls}")
 
     def at(point):
         try:
@@ -196,7 +196,7 @@ def verify_row(row: GRMRow, runs: list[dict]) -> list[str]:
                 if (r, c) not in tsai_bad and (A_sd is None or A_sd[r][c] != T[r][c]):
                     tsai_bad.add((r, c))
     for r, c in sorted(tsai_bad):
-        out.append(f"entry at {_where(graph, r, c)} differs from Tsai's solution")
+        out.append(f"the entry of {_where(graph, r, c)} differs from Tsai's solution")
 
     # ---- decompositions
     decs = list(row.decompositions)
@@ -247,7 +247,7 @@ def verify_row(row: GRMRow, runs: list[dict]) -> list[str]:
         if U is not None and A_point is not None:
             bad = [(r, c) for r in range(n) for c in range(n) if U[r][ccan.column_order[c]] != A_point[r][c]]
             if bad:
-                out.append(f"{label}: entry at {_where(graph, *bad[0])}"
+                out.append(f"{label}: the entry of {_where(graph, *bad[0])}"
                            f"{f' (and {len(bad) - 1} more)' if len(bad) > 1 else ''} differs from its unit-by-unit evaluation")
     jointed = not any(bool(d.all_disjointed) for d in decs)
     if decs and bool(row.jointed) != jointed:
