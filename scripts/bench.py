@@ -29,6 +29,11 @@ What is measured:
    walk, item lists, shard partition), checks (compose, validate, unit-by-unit against Tsai
    modulo a prime), key (pynauty), symbolic (A renamed from the cached item columns, text,
    decompositions), jump-over, merge, writes; and the interpreter's imports.
+8. start-up (issue 14, ``scripts/bench_startup.py``): median seconds of ``grm-atlas --help`` and
+   ``counts`` on an empty atlas against ``python -c pass`` and the old eager imports, and the
+   ``--help`` of the baseline commit's tree.
+9. writes (``scripts/bench_store.py``): the SQLite writes' share of an in-process ``enumerate``
+   (compute, then ``add_records``), CPU seconds.
 7. before/after (issue 12): the same ``enumerate`` cases with the code of --baseline-commit
    (default 3481a76, extracted with ``git archive`` into a temporary folder and put first on
    PYTHONPATH), in the same run: GRMs per CPU second of both, and whether the exports are
@@ -189,6 +194,8 @@ def bench_split(dof: int, links: int, tmp: Path) -> dict:
 def old_code(commit: str, tmp: Path) -> Path:
     """The atlas package of ``commit`` extracted into tmp (git archive: no worktree is created)."""
     out = tmp / f"code_{commit}"
+    if out.exists():  # extracted already in this run
+        return out
     out.mkdir()
     root = Path(__file__).resolve().parent.parent
     arc = subprocess.run(["git", "-C", str(root), "archive", commit, "atlas"], capture_output=True, check=True).stdout
@@ -463,6 +470,13 @@ def targets(res: dict) -> dict:
     if jb:
         out["jobs2_speedup"] = {"target": TARGETS["jobs2_speedup"], "measured": jb["speedup"], "identical_export": jb["identical_export"],
                                 "met": jb["speedup"] >= TARGETS["jobs2_speedup"] and jb["identical_export"]}
+    su = res.get("startup")
+    if su:
+        out["help_vs_old_help"] = {"target": 1 / 3, "measured": su.get("help_vs_old", su["help_vs_eager"]),
+                                   "met": su.get("help_vs_old", su["help_vs_eager"]) <= 1 / 3}
+    wr = res.get("writes")
+    if wr:
+        out["writes_share"] = {"target": 0.2, "measured": wr["write_share_cpu"], "met": wr["write_share_cpu"] <= 0.2}
     return out
 
 
@@ -516,6 +530,13 @@ def report(res: dict) -> str:
             ["case", "distinct", "old cand.", "new cand.", "old CPU s", "new CPU s", "old GRMs/CPU s", "new GRMs/CPU s", "old/new CPU", "same export"],
             [[r["case"], r["distinct"], r["old_candidates"], r["new_candidates"], r["old_cpu_s"], r["new_cpu_s"], r["old_grms_per_cpu_s"],
               r["new_grms_per_cpu_s"], f"{r['cpu_ratio']}x", r["identical_export"]] for r in ba]))
+    su = res.get("startup")
+    if su:
+        parts.append("\nstart-up (scripts/bench_startup.py)\n" + bench_startup.table(su))
+    wr = res.get("writes")
+    if wr:
+        parts.append(f"\nwrites (scripts/bench_store.py) on {wr['dof']}:{wr['max_links']}: {wr['grms']} GRMs, compute "
+                     f"{wr['compute_cpu_s']} CPU s, writes {wr['write_cpu_s']} CPU s: {100 * wr['write_share_cpu']:.1f}% of the run")
     rows = []
     for name, t in res["targets"].items():
         meas = t.get("measured", t.get("measured_per_cpu_s"))
@@ -530,6 +551,11 @@ def parse_cases(text: str) -> list[tuple[int, int]]:
         d, l = part.split(":")
         out.append((int(d), int(l)))
     return out
+
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_startup  # noqa: E402  (scripts/ beside this file)
+import bench_store  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -579,6 +605,11 @@ def main(argv=None) -> int:
         if cfg["baseline_cases"]:
             log(f"bench: before/after against {cfg['baseline_commit']}")
             res["before_after"] = bench_before_after(parse_cases(cfg["baseline_cases"]), cfg["baseline_commit"], tmp)
+        log("bench: start-up of the CLI")
+        res["startup"] = bench_startup.measure(5 if args.quick else 15, old_code(cfg["baseline_commit"], tmp))
+        log("bench: the writes' share")
+        (wd, wl), = parse_cases(cfg["split_case"])
+        res["writes"] = bench_store.writes_share(wd, wl, str(tmp))
     res["loadavg_end"] = loadavg()
     res["total_s"] = round(time.perf_counter() - t0, 1)
     res["targets"] = targets(res)

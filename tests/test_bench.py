@@ -11,7 +11,7 @@ BENCH = Path(__file__).resolve().parent.parent / "scripts" / "bench.py"
 def test_bench_tiny_run_reports_every_field():
     p = subprocess.run(
         [sys.executable, str(BENCH), "--quick", "--throughput", "3:8,2:7,3:9", "--dedup-source", "3:9", "--dedup-sizes", "10,20",
-         "--struct-sample", "3", "--jobs-case", "3:8", "--memory-shards", "2", "--repeat", "1"],
+         "--struct-sample", "3", "--jobs-case", "3:8", "--memory-shards", "2", "--repeat", "1", "--split-case", "3:8", "--baseline-cases", ""],
         capture_output=True, text=True, timeout=600,
     )
     assert p.returncode == 0, p.stderr
@@ -34,5 +34,11 @@ def test_bench_tiny_run_reports_every_field():
     assert s["tsai_ms"] > 0 and s["unitwise_factored_ms"] > 0 and s["ratio_factored"] > 0
     j = res["jobs"]
     assert j["identical_export"] is True and j["speedup"] > 0
-    assert set(res["targets"]) == {"unitwise_vs_tsai", "key_vs_vf2", "grms_per_s_per_core_3dof", "jobs2_speedup"}
+    assert set(res["targets"]) == {"unitwise_vs_tsai", "key_vs_vf2", "grms_per_s_per_core_3dof", "jobs2_speedup",
+                                   "help_vs_old_help", "writes_share"}
+    su = res["startup"]
+    assert {"python_pass", "help", "counts_empty", "eager_help", "old_help"} <= set(su["seconds"])
+    assert all(v > 0 for v in su["seconds"].values())
+    wr = res["writes"]
+    assert wr["grms"] > 0 and 0 < wr["write_share_cpu"] < 1 and wr["rows"]["grms"] == wr["grms"]
     assert all(isinstance(t["met"], bool) for t in res["targets"].values())
