@@ -122,13 +122,27 @@ class ItemInfo:
     supports: tuple[int, ...]
 
 
-def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "any") -> list[ItemInfo]:
+def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "any", prune: bool = False) -> list[ItemInfo]:
+    """Every admissible MTL (one column) and jointed pair (two columns) costing at most ``budget``
+    links, sorted by (cost, item). With ``prune``, only the items that some Hall-admissible
+    multiset within the budget can contain (:func:`completion_costs`): the others are in no
+    candidate, so the candidate stream is the same (as multisets of items); they are never built."""
     ius, tus, jus = (unit_names(unit_set, k) for k in ("IU", "TU", "JU"))
     cost = {nm: catalogue.get(nm).cost for nm in ius + tus + jus}
+    if prune:
+        rest = completion_costs(n, budget, unit_set, jointed)
+
+        def cap(sups):  # the most this item may cost
+            return budget - rest[sups]
+    else:
+
+        def cap(sups):
+            return budget
+
     out: list[ItemInfo] = []
     if jointed != "only" or n >= 2:
         for k in range(1, n + 1):
-            for ch, c in _chains(ius, tus, k, budget, cost):
+            for ch, c in _chains(ius, tus, k, cap((k,)), cost):
                 out.append(ItemInfo(Disjointed(ch), c, (k,)))
     if jointed != "none" and n >= 2:
         for m in range(0, n):
@@ -136,22 +150,156 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
                 cj = cost[ju]
                 if cj > budget:
                     continue
-                pres = list(_chains(ius, tus, m, budget - cj, cost))
+                pres = sorted(_chains(ius, tus, m, budget - cj, cost), key=lambda p: p[1])
                 for ku in range(m + 1, n + 1):
                     for kl in range(m + 1, n + 1):
                         if ku == m + 1 and kl == m + 1:
                             continue  # yU and yL would both be primary link m+1
+                        top = cap((ku, kl)) - cj
                         for up, cu in pres:
+                            if cu > top:
+                                break
                             for lp, cl in pres:
-                                rem = budget - cj - cu - cl
+                                rem = top - cu - cl
                                 if rem < 0:
-                                    continue
+                                    break
                                 for upost, cpu in _chains(tus, tus, ku - m - 1, rem, cost):
                                     for lpost, cpl in _chains(tus, tus, kl - m - 1, rem - cpu, cost):
                                         it = Jointed(m, ju, up, lp, upost, lpost)
                                         out.append(ItemInfo(it, cj + cu + cl + cpu + cpl, (ku, kl)))
     out.sort(key=lambda i: (i.cost, _item_sort(i.item)))
     return out
+
+
+_INF = float("inf")
+
+
+def _cheapest_per_reach(n: int, unit_set: str, jointed: str) -> tuple[dict, dict]:
+    """The cheapest item of each reach, from the cheapest units (no item built): {k: cost} for
+    one column reaching joint k, {(kU, kL): cost} for a jointed pair."""
+    ius, tus, jus = (unit_names(unit_set, k) for k in ("IU", "TU", "JU"))
+    cheapest = {kind: min((catalogue.get(nm).cost for nm in names), default=_INF) for kind, names in (("IU", ius), ("TU", tus), ("JU", jus))}
+    mi, mt, mj = cheapest["IU"], cheapest["TU"], cheapest["JU"]
+
+    def tu(k):  # k TUs
+        return k * mt if k else 0
+
+    def chain(length):  # an IU then TUs
+        return mi + tu(length - 1) if length else 0
+
+    one, two = {}, {}
+    if jointed != "only" or n >= 2:
+        one = {k: chain(k) for k in range(1, n + 1)}
+    if jointed != "none" and n >= 2:
+        for m in range(n):
+            for ku in range(m + 1, n + 1):
+                for kl in range(m + 1, n + 1):
+                    if ku == m + 1 and kl == m + 1:
+                        continue
+                    c = mj + 2 * chain(m) + tu(ku - m - 1) + tu(kl - m - 1)
+                    two[(ku, kl)] = min(two.get((ku, kl), _INF), c)
+    return one, two
+
+
+@lru_cache(maxsize=32)
+def completion_costs(n: int, budget: int, unit_set: str = "published", jointed: str = "any") -> dict:
+    """reach(es) of an item -> the fewest links the other n - width columns can cost so that the
+    whole multiset satisfies Hall's condition on the reaches (a perfect matching of the n columns
+    to joints 1..n, a column to a joint it reaches): an item costing more than ``budget`` minus
+    this is in no candidate.
+
+    g[T] is the cheapest set of items whose columns can be matched to exactly the joints in T
+    (bit j - 1 for joint j): the lowest joint of T is taken by one column of some item, a pair's
+    other column by a higher joint of T (every matching can be built in this order), so the table
+    has 2^n entries and n steps each."""
+    one, two = _cheapest_per_reach(n, unit_set, jointed)
+    rows = range(1, n + 1)
+    single = {r: min((c for k, c in one.items() if k >= r), default=_INF) for r in rows}
+    pair = {
+        (r, r2): min((c for (ku, kl), c in two.items() if (ku >= r and kl >= r2) or (ku >= r2 and kl >= r)), default=_INF)
+        for r in rows for r2 in rows if r2 > r
+    }
+    full = (1 << n) - 1
+    g = [_INF] * (full + 1)
+    g[0] = 0
+    for T in range(1, full + 1):
+        low = T & -T
+        r = low.bit_length()
+        rest = T ^ low
+        best = single[r] + g[rest]
+        b = rest
+        while b:
+            bit = b & -b
+            best = min(best, pair[(r, bit.bit_length())] + g[rest ^ bit])
+            b ^= bit
+        g[T] = best
+    out = {}
+    for k in one:
+        out[(k,)] = min(g[full ^ (1 << (r - 1))] for r in range(1, k + 1))
+    for ku, kl in two:
+        out[(ku, kl)] = min(
+            (g[full ^ (1 << (r - 1)) ^ (1 << (r2 - 1))] for r in range(1, ku + 1) for r2 in range(1, kl + 1) if r != r2),
+            default=_INF,
+        )
+    return out
+
+
+def _poly_mul(a: list[int], b: list[int], B: int) -> list[int]:
+    out = [0] * (B + 1)
+    for i, x in enumerate(a):
+        if x:
+            for j in range(B + 1 - i):
+                if b[j]:
+                    out[i + j] += x * b[j]
+    return out
+
+
+def item_levels(n: int, budget: int, unit_set: str = "published", jointed: str = "any") -> dict[int, list[int]]:
+    """cost -> [items of width 1, items of width 2] of the unpruned ``mtl_items``, counted from
+    the units' costs by convolution (no item built)."""
+    ius, tus, jus = (unit_names(unit_set, k) for k in ("IU", "TU", "JU"))
+    B = budget
+
+    def hist(names):
+        h = [0] * (B + 1)
+        for nm in names:
+            c = catalogue.get(nm).cost
+            if c <= B:
+                h[c] += 1
+        return h
+
+    one_cost = [1] + [0] * B
+    hi, ht = hist(ius), hist(tus)
+
+    def chains(first, length):
+        if length == 0:
+            return one_cost
+        h = first
+        for _ in range(length - 1):
+            h = _poly_mul(h, ht, B)
+        return h
+
+    levels: dict[int, list[int]] = {}
+
+    def add(h, w):
+        for c, x in enumerate(h):
+            if x:
+                levels.setdefault(c, [0, 0])[w - 1] += x
+
+    if jointed != "only" or n >= 2:
+        for k in range(1, n + 1):
+            add(chains(hi, k), 1)
+    if jointed != "none" and n >= 2:
+        hj = hist(jus)
+        for m in range(n):
+            pre = _poly_mul(chains(hi, m), chains(hi, m), B)
+            base = _poly_mul(hj, pre, B)
+            for ku in range(m + 1, n + 1):
+                for kl in range(m + 1, n + 1):
+                    if ku == m + 1 and kl == m + 1:
+                        continue
+                    add(_poly_mul(_poly_mul(base, chains(ht, ku - m - 1), B), chains(ht, kl - m - 1), B), 2)
+    return levels
 
 
 def _item_sort(it: Item):
@@ -190,7 +338,7 @@ class Completions:
         for c in sorted(levels, reverse=True):
             self.above[c] = [self._cumulative(row) for row in table]
             m1, m2 = levels[c]
-            table = self._times_run(table, c, m1, m2)
+            table = self._times_run(table, c, m1, m2, n, budget)
 
     @staticmethod
     def _cumulative(row):
@@ -200,9 +348,9 @@ class Completions:
             out.append(acc)
         return out
 
-    def _times_run(self, table, c, m1, m2):
+    @staticmethod
+    def _times_run(table, c, m1, m2, n, B):
         """table * (1 - x y^c)^-m1 * (1 - x^2 y^c)^-m2, truncated (exact width and cost)."""
-        n, B = self.n, self.budget
         out = [[0] * (B + 1) for _ in range(n + 1)]
         for k1 in range(n + 1):
             a = comb(m1 + k1 - 1, k1) if k1 else 1
@@ -222,6 +370,18 @@ class Completions:
                         if src[cc]:
                             dst[cc + dc] += f * src[cc]
         return out
+
+    @classmethod
+    def total(cls, levels: dict[int, list[int]], n: int, budget: int, w: int) -> int:
+        """How many multisets of width exactly ``w`` and cost at most ``budget`` the items
+        counted by ``levels`` (cost -> [width 1, width 2]) make."""
+        if w < 0:
+            return 0
+        table = [[0] * (budget + 1) for _ in range(n + 1)]
+        table[0][0] = 1
+        for c, (m1, m2) in levels.items():
+            table = cls._times_run(table, c, m1, m2, n, budget)
+        return sum(table[w])
 
     def count(self, i: int, w: int, b: int) -> int:
         if b < 0 or w < 0:
@@ -692,8 +852,26 @@ def plan(params: Params) -> list[tuple[int, list[ItemInfo]]]:
 
 @lru_cache(maxsize=8)
 def _items(n: int, budget: int, units: str, jointed: str) -> tuple[ItemInfo, ...]:
-    """mtl_items, once per process (a worker runs several shards of one run)."""
-    return tuple(mtl_items(n, budget, units, jointed))
+    """mtl_items (pruned: only items some candidate can contain), once per process (a worker runs
+    several shards of one run)."""
+    return tuple(mtl_items(n, budget, units, jointed, prune=True))
+
+
+def pruned_cuts(n: int, budget: int, items: Sequence[ItemInfo], units: str, jointed: str) -> tuple[int, int]:
+    """(repeated direct drive, structurally singular): the multisets within the budget that
+    contain an item pruned from ``items`` (so every one of them fails Hall's condition), split
+    as the walk over the unpruned items would count them, so the cut counts stay those of the
+    whole stream. The direct drive is the only item of cost 0, the first in both lists, so that
+    walk counts a multiset as a repeated input exactly when it holds the direct drive twice."""
+    full = item_levels(n, budget, units, jointed)
+    mine: dict[int, list[int]] = {}
+    for it in items:
+        mine.setdefault(it.cost, [0, 0])[it.item.width - 1] += 1
+    has_dd = any(it.item == DIRECT_DRIVE for it in items)
+    full_dd = "IU-1" in unit_names(units, "IU") and (jointed != "only" or n >= 2)
+    every = Completions.total(full, n, budget, n) - Completions.total(mine, n, budget, n)
+    rep = (Completions.total(full, n, budget, n - 2) if full_dd else 0) - (Completions.total(mine, n, budget, n - 2) if has_dd else 0)
+    return rep, every - rep
 
 
 @lru_cache(maxsize=8)
@@ -742,6 +920,10 @@ def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_j
                 r.decompositions.append(decomposition_json(c.comp, c.canon))
                 T["symbolic"] += _clock() - t0
     st.cut_repeated_input, st.cut_singular = gen.cut_repeated_input, gen.cut_singular
+    if shard_index == 0:  # the multisets with a pruned item, counted once per run
+        rep, sing = pruned_cuts(n, budget, items, params.units, kind)
+        st.cut_repeated_input += rep
+        st.cut_singular += sing
     # generation: the walk itself, item lists and the partition (what no other stage took)
     T["generation"] += (_clock() - t_start) - sum(T[k] for k in ("checks", "key", "symbolic", "jump_over"))
     return recs, st

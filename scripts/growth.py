@@ -3,7 +3,8 @@
 
     python scripts/growth.py [--dof 5,6] [--from 16] [--to 21] [--budget 600]
 
-For each DOF and each link bound L (ascending) it measures, in this process: the MTL items, every
+For each DOF and each link bound L (ascending) it measures, in this process: the MTL items built
+(pruned: only those some candidate can hold) and those there are (counted), every
 multiset of total width n within the link budget (counted, not walked: atlas.enumerate.Completions),
 what generation cuts, the candidates composed and checked, the distinct GRMs, and the CPU seconds of
 ``enumerate_grms(dof, L)`` (no database) split into item lists and the rest. It stops a DOF when
@@ -22,15 +23,15 @@ import time
 
 
 def measure(dof: int, links: int) -> dict:
-    from atlas.enumerate import Generator, Stats, _items, enumerate_grms
+    from atlas.enumerate import Completions, Stats, _items, enumerate_grms, item_levels
 
     budget = links - (dof + 1)
     clock = time.process_time
     t0 = clock()
     items = _items(dof, budget, "published", "any")
     t_items = clock() - t0
-    gen = Generator(dof, items, budget)
-    every = gen.completions.count(0, dof, budget)
+    levels = item_levels(dof, budget)  # every item, counted, not built (only `items` are built)
+    every = Completions.total(levels, dof, budget, dof)
     st = Stats()
     t1 = clock()
     recs = enumerate_grms(dof, links, stats_out=st, shards=1)
@@ -39,7 +40,7 @@ def measure(dof: int, links: int) -> dict:
     for r in recs:
         per_links[r.links] = per_links.get(r.links, 0) + 1
     return {
-        "dof": dof, "links": links, "items": len(items), "multisets": every, "cut_repeated_input": st.cut_repeated_input,
+        "dof": dof, "links": links, "items": len(items), "items_unpruned": sum(map(sum, levels.values())), "multisets": every, "cut_repeated_input": st.cut_repeated_input,
         "cut_singular": st.cut_singular, "candidates": st.candidates, "distinct": len(recs),
         "by_links": {str(k): v for k, v in sorted(per_links.items())},
         "items_cpu_s": round(t_items, 2), "cpu_s": round(t_items + t_run, 2),

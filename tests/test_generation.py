@@ -7,7 +7,18 @@ from collections import Counter
 
 import pytest
 
-from atlas.enumerate import Completions, Generator, _hall_ok, evaluate_candidate, mtl_items
+from atlas.enumerate import (
+    Completions,
+    Generator,
+    Params,
+    _hall_ok,
+    _item_sort,
+    evaluate_candidate,
+    item_levels,
+    mtl_items,
+    pruned_cuts,
+    run_shard,
+)
 
 CASES = [(2, 8), (3, 10), (4, 12)]
 
@@ -83,3 +94,41 @@ def test_completions_match_brute_force_on_suffixes():
                 if sum(items[j].item.width for j in combo) == w and sum(items[j].cost for j in combo) <= b:
                     brute += 1
         assert comp.count(i, w, b) == brute, (i, w, b)
+
+
+@pytest.mark.parametrize("n,links", CASES + [(3, 12), (5, 17)])
+def test_pruned_items_give_the_same_multisets(n, links):
+    """Items no Hall-admissible multiset within the budget can hold are never built: the
+    candidate stream is the same multisets of items, and the cut counts (those of the pruned
+    walk plus pruned_cuts) are those of the walk over every item."""
+    budget = links - (n + 1)
+    full = mtl_items(n, budget)
+    pruned = mtl_items(n, budget, prune=True)
+    assert {_item_sort(i.item) for i in pruned} <= {_item_sort(i.item) for i in full}
+    if (n, links) == (5, 17):  # only the cheapest items of their reach are left
+        assert (len(full), len(pruned)) == (44525, 15)
+    levels = {}
+    for it in full:
+        levels.setdefault(it.cost, [0, 0])[it.item.width - 1] += 1
+    assert item_levels(n, budget) == levels
+    whole, mine = Generator(n, full, budget), Generator(n, pruned, budget)
+
+    def stream(gen, items):
+        return sorted(tuple(_item_sort(items[i].item) for i in idx) for idx in gen.subtree())
+
+    assert stream(mine, pruned) == stream(whole, full)
+    rep, sing = pruned_cuts(n, budget, pruned, "published", "any")
+    assert (mine.cut_repeated_input + rep, mine.cut_singular + sing) == (whole.cut_repeated_input, whole.cut_singular)
+
+
+def test_shards_on_pruned_items_count_every_multiset():
+    n, links, count = 4, 13, 5
+    budget = links - (n + 1)
+    whole = Generator(n, mtl_items(n, budget), budget)
+    kept = sum(1 for _ in whole.subtree())
+    params = Params((n,), links)
+    cand = rep = sing = 0
+    for k in range(count):
+        _recs, st = run_shard(params, n, k, count, with_jump_over=False)
+        cand, rep, sing = cand + st.candidates, rep + st.cut_repeated_input, sing + st.cut_singular
+    assert (cand, rep, sing) == (kept, whole.cut_repeated_input, whole.cut_singular) == (133, 5170, 3418)
