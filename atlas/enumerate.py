@@ -130,7 +130,7 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
     ius, tus, jus = (unit_names(unit_set, k) for k in ("IU", "TU", "JU"))
     cost = {nm: catalogue.get(nm).cost for nm in ius + tus + jus}
     if prune:
-        rest = completion_costs(n, budget, unit_set, jointed)
+        rest = completion_costs(n, unit_set, jointed)
 
         def cap(sups):  # the most this item may cost
             return budget - rest[sups]
@@ -202,16 +202,12 @@ def _cheapest_per_reach(n: int, unit_set: str, jointed: str) -> tuple[dict, dict
 
 
 @lru_cache(maxsize=32)
-def completion_costs(n: int, budget: int, unit_set: str = "published", jointed: str = "any") -> dict:
-    """reach(es) of an item -> the fewest links the other n - width columns can cost so that the
-    whole multiset satisfies Hall's condition on the reaches (a perfect matching of the n columns
-    to joints 1..n, a column to a joint it reaches): an item costing more than ``budget`` minus
-    this is in no candidate.
-
-    g[T] is the cheapest set of items whose columns can be matched to exactly the joints in T
-    (bit j - 1 for joint j): the lowest joint of T is taken by one column of some item, a pair's
-    other column by a higher joint of T (every matching can be built in this order), so the table
-    has 2^n entries and n steps each."""
+def completion_table(n: int, unit_set: str = "published", jointed: str = "any") -> tuple:
+    """g[T]: the fewest links of items whose columns can be matched to exactly the joints in T
+    (bit j - 1 for joint j), each column to a joint it reaches (Hall's condition on the reaches
+    is a perfect matching of the n columns to joints 1..n). The lowest joint of T is taken by one
+    column of some item, a pair's other column by a higher joint of T (every matching can be
+    built in this order), so the table has 2^n entries and at most n steps each."""
     one, two = _cheapest_per_reach(n, unit_set, jointed)
     rows = range(1, n + 1)
     single = {r: min((c for k, c in one.items() if k >= r), default=_INF) for r in rows}
@@ -233,6 +229,17 @@ def completion_costs(n: int, budget: int, unit_set: str = "published", jointed: 
             best = min(best, pair[(r, bit.bit_length())] + g[rest ^ bit])
             b ^= bit
         g[T] = best
+    return tuple(g)
+
+
+@lru_cache(maxsize=32)
+def completion_costs(n: int, unit_set: str = "published", jointed: str = "any") -> dict:
+    """reach(es) of an item -> the fewest links the other n - width columns can cost so that the
+    whole multiset satisfies Hall's condition on the reaches: an item costing more than the
+    budget minus this is in no candidate."""
+    g = completion_table(n, unit_set, jointed)
+    one, two = _cheapest_per_reach(n, unit_set, jointed)
+    full = (1 << n) - 1
     out = {}
     for k in one:
         out[(k,)] = min(g[full ^ (1 << (r - 1))] for r in range(1, k + 1))
@@ -242,6 +249,22 @@ def completion_costs(n: int, budget: int, unit_set: str = "published", jointed: 
             default=_INF,
         )
     return out
+
+
+def free_joints(reach: Sequence[int], n: int) -> int:
+    """The joints (bitmask) left to the other columns when the columns counted by ``reach``
+    (reach[t]: columns reaching no joint beyond t) take the highest joints they can: of all
+    matchings theirs leaves the lowest joints free (greedy on a matroid), and a set of columns
+    that covers some joints covers any set as many lower ones, so ``completion_table`` of it
+    is the cheapest completion."""
+    free, avail = 0, 0
+    for t in range(n, 0, -1):
+        avail += reach[t] - reach[t - 1]
+        if avail:
+            avail -= 1
+        else:
+            free |= 1 << (t - 1)
+    return free
 
 
 def _poly_mul(a: list[int], b: list[int], B: int) -> list[int]:
@@ -419,8 +442,9 @@ class Generator:
 
     A cut prefix is counted with the size of its whole subtree (:class:`Completions`)."""
 
-    def __init__(self, n: int, items: Sequence[ItemInfo], budget: int):
+    def __init__(self, n: int, items: Sequence[ItemInfo], budget: int, rest: Sequence[float] | None = None):
         self.n, self.items, self.budget = n, items, budget
+        self.rest = rest  # completion_table: cut a prefix whose cheapest Hall-admissible completion is over budget
         self.widths = [it.item.width for it in items]
         self.costs = [it.cost for it in items]
         self.sups = [it.supports for it in items]
@@ -506,6 +530,10 @@ class Generator:
                 continue
             r = list(reach)
             why = self._why_cut(prev, i, r)
+            if not why and self.rest is not None and i > self.dd and c + self.rest[free_joints(r, n)] > budget:
+                # no extension fits and is Hall-admissible: all of them are singular (none of
+                # them repeats the direct drive: it comes before item i)
+                why = "singular"
             if why:
                 self._cut(why, i, w, c)
                 continue
@@ -890,7 +918,7 @@ def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_j
     # only must still look at the all-disjointed candidates: their keys are collected, not stored.
     kind = "any" if only else params.jointed
     items = _items(n, budget, params.units, kind)
-    gen = Generator(n, items, budget)
+    gen = Generator(n, items, budget, completion_table(n, params.units, kind))
     recs: dict[str, GRMRecord] = {}
     st = Stats()
     T = st.seconds

@@ -14,6 +14,7 @@ from atlas.enumerate import (
     _hall_ok,
     _item_sort,
     evaluate_candidate,
+    completion_table,
     item_levels,
     mtl_items,
     pruned_cuts,
@@ -119,6 +120,10 @@ def test_pruned_items_give_the_same_multisets(n, links):
     assert stream(mine, pruned) == stream(whole, full)
     rep, sing = pruned_cuts(n, budget, pruned, "published", "any")
     assert (mine.cut_repeated_input + rep, mine.cut_singular + sing) == (whole.cut_repeated_input, whole.cut_singular)
+    # the walk also cuts a prefix whose cheapest Hall-admissible completion is over the budget
+    bounded = Generator(n, pruned, budget, completion_table(n))
+    assert stream(bounded, pruned) == stream(whole, full)
+    assert (bounded.cut_repeated_input, bounded.cut_singular) == (mine.cut_repeated_input, mine.cut_singular)
 
 
 def test_shards_on_pruned_items_count_every_multiset():
