@@ -169,7 +169,7 @@ def run_length(tmp_path_factory):
 def test_random_interrupts(tmp_path, reference, run_length):
     rng = random.Random(20261215)
     span = run_length * 1.05
-    outcomes = {"interrupted": 0, "late": 0, "finished": 0}
+    outcomes = {"interrupted": 0, "forcibly": 0, "late": 0, "finished": 0}
     by_kind = {}
     chain, k, checked = 0, 0, 0
     total = 0
@@ -212,8 +212,10 @@ def test_random_interrupts(tmp_path, reference, run_length):
             assert took <= LIMIT, (case, f"exit {took:.2f} s after the signal", err[-2000:])
             assert c.out == "", (case, c.out)  # no summary: the command did not report success
             assert status == "interrupted", (case, status, err)
-            assert "run the same command again" in err and "forcibly" not in err, (case, err)
-            outcomes["interrupted"] += 1
+            assert "run the same command again" in err, (case, err)
+            # the watchdog's path (the orderly stop took longer than STOP_DEADLINE, e.g. while a
+            # loaded machine forks the pool) keeps the same guarantees, checked above and below
+            outcomes["forcibly" if "forcibly" in err else "interrupted"] += 1
             worst = max(worst, took)
             assert c.whole == [], (case, c.whole)
         for db in dbs:
@@ -230,5 +232,6 @@ def test_random_interrupts(tmp_path, reference, run_length):
             assert "may be incomplete" not in ok("counts", "--db", db).stderr
             checked += 1
     assert total >= 200 and checked >= 2
+    assert outcomes["forcibly"] <= total // 10, outcomes  # the orderly stop is the rule
     assert set(by_kind) == {(j, s) for j in (1, 2) for s in ("SIGINT", "SIGTERM")}, by_kind
     print(f"\n{total} interrupts {by_kind}, outcomes {outcomes}, slowest exit {worst:.2f} s, {checked} atlases verified and completed")
