@@ -796,9 +796,9 @@ def symbolic_record(cand: Candidate, with_jump_over: bool = True, times: Counter
         t1 = _clock()
         times["symbolic"] += t1 - t0
     if with_jump_over and _may_jump(cells):
-        from .jumpover import find_jump_overs_factored
+        from .jumpover import find_jump_overs_fast
 
-        rec.jump_over = [j.to_json() for j in find_jump_overs_factored(cells, g["inputs"])]
+        rec.jump_over = find_jump_overs_fast(cells, g["inputs"])
     if times is not None:
         times["jump_over"] += _clock() - t1
     return rec

@@ -303,14 +303,10 @@ def _poly_sympy(terms: dict):
     return sympy.Add(*[sympy.Integer(k) * sympy.Mul(*[symbol(nm) ** e for nm, e in mono]) for mono, k in terms.items()])
 
 
-@lru_cache(maxsize=1 << 14)
-def _choose_poly(poly) -> _Choice | None:
-    """choose_ratio(_factor_expr(poly)), read off the polynomial's terms: the same ratio by the
-    same rule (fewest terms of a, a monomial, lowest degree of a, natural name order), the same
-    canonical value (it depends on the rational function -b/a only) and the same value factors
-    (f is irreducible, so a and b are coprime and cancel(-b/a) factors as b and a do)."""
-    from .ratfun import _factor_terms
-
+def _solve_parts(poly):
+    """(x, a, b) with poly = a*x + b for the ratio x the module's rule picks (fewest terms of a, a
+    monomial, lowest degree of a, natural name order); a and b as {mono: coeff}. None: no symbol
+    of degree 1."""
     best = None
     for x in sorted(_poly_names(poly), key=_natural):
         a, b = {}, {}
@@ -328,16 +324,34 @@ def _choose_poly(poly) -> _Choice | None:
         key = (len(a), 0 if len(a) == 1 else 1, max(sum(e for _, e in m) for m in a), _natural(x))
         if best is None or key < best[0]:
             best = (key, x, a, b)
-    if best is None:
-        return None
-    _, x, a, b = best
-    value = canonical(-_poly_sympy(b) / _poly_sympy(a))
+    return None if best is None else best[1:]
+
+
+def _value_polys(a: dict, b: dict) -> tuple:
+    """The irreducible non-monomial factors of b and a (those of the solved value -b/a: f is
+    irreducible, so a and b are coprime and nothing cancels)."""
+    from .ratfun import _factor_terms
+
     vpolys = []
     for terms in (b, a):
         fr = _factor_terms(terms)
         vpolys += [q for q, e in fr.f.items() if e > 0 and len(q) > 1]
+    return tuple(vpolys)
+
+
+@lru_cache(maxsize=1 << 14)
+def _choose_poly(poly) -> _Choice | None:
+    """choose_ratio(_factor_expr(poly)), read off the polynomial's terms: the same ratio by the
+    same rule, the same canonical value (it depends on the rational function -b/a only) and the
+    same value factors."""
+    parts = _solve_parts(poly)
+    if parts is None:
+        return None
+    x, a, b = parts
+    value = canonical(-_poly_sympy(b) / _poly_sympy(a))
+    vpolys = _value_polys(a, b)
     vf = tuple(_factor_expr(q) for q in vpolys)
-    return _Choice(_factor_expr(poly), symbol(x), value, vf, tuple(a.items()), tuple(b.items()), tuple(vpolys))
+    return _Choice(_factor_expr(poly), symbol(x), value, vf, tuple(a.items()), tuple(b.items()), vpolys)
 
 
 def choose_ratio(f: sympy.Expr) -> _Choice | None:
@@ -528,6 +542,225 @@ def find_jump_overs_factored(cells, inputs: Sequence[int]) -> list[JumpOver]:
         return []
     prep = _Prepared.from_factored(cells)
     return sorted(_jump_overs_prepared(prep, cands, inputs), key=lambda j: (j.column, j.joint))
+
+
+def find_jump_overs_fast(cells, inputs: Sequence[int]) -> list[dict]:
+    """``[j.to_json() for j in find_jump_overs_factored(cells, inputs)]`` without sympy on the way:
+    the enumerator's path, where the cells' factors are already known.
+
+    Every text is printed from the normalised polynomials as sympy prints the same expressions
+    (tests compare the two paths on whole atlases), the witness points are evaluated modulo a
+    prime (a value non-zero there is non-zero as a rational, so what the witnesses show is shown
+    exactly), and what they leave open is decided exactly: an irreducible polynomial vanishes on
+    ``f = 0`` only if it is ``f`` itself, so a later entry is silenced exactly when ``f`` is one of
+    its numerator factors, and the condition is inadmissible exactly when ``f`` divides a
+    denominator. Only a determinant that vanishes at every witness goes back to sympy."""
+    n = len(cells)
+    cands = []
+    for c in range(n):
+        for r in range(n - 1):
+            x = cells[r][c]
+            if x.klass() == "can_vanish" and any(not cells[rr][c].is_zero() for rr in range(r + 1, n)):
+                cands.append((r, c))
+    if not cands:
+        return []
+    names: set = set()
+    den_polys: dict = {}
+    for row in cells:
+        for x in row:
+            for q, e in x.f.items():
+                names.update(_poly_names(q))
+                if e < 0:
+                    den_polys[q] = None
+    den_factors = [q for q in den_polys if len(q) > 1]
+    names = sorted(names, key=_natural)
+    out = []
+    for r, c in cands:
+        polys = [q for q, e in cells[r][c].f.items() if e > 0 and len(q) > 1]
+        for q in sorted(polys, key=_rank_fast):
+            ch = _choose_fast(q)
+            if ch is None:
+                continue
+            later = _verify_fast(cells, names, den_polys, den_factors, r, c, q, ch)
+            if later is None:
+                continue
+            x, value, a, b, vpolys = ch
+            side = dict.fromkeys(den_factors + list(vpolys))
+            out.append({
+                "joint": r + 1,
+                "input": inputs[c],
+                "condition": f"{x} = {value}",
+                "side_conditions": sorted({_side_text_fast(s) for s in side}),
+                "entry": cells[r][c].text(),
+                "ratio": x,
+                "later_joints": [rr + 1 for rr in later],
+            })
+            break
+    return out  # candidates run by column, then joint: already in find_jump_overs' order
+
+
+def _lex_signed(poly):
+    """poly with the sign _normalise_sign gives it: the leading coefficient in lex order, the
+    generators in natural order, made positive."""
+    order = sorted(_poly_names(poly), key=_natural)
+    lead = max(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order))
+    return poly if lead[1] > 0 else tuple((m, -k) for m, k in poly)
+
+
+def _printed_terms(poly):
+    """The terms in the order sympy's printer gives an Add of them: lex, descending, the
+    symbols in name order (so ``e_1_3*e_5_4 - e_1_3*e_6_5 + e_5_4``)."""
+    order = sorted(_poly_names(poly))
+    return sorted(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order), reverse=True)
+
+
+@lru_cache(maxsize=1 << 16)
+def _factor_text_fast(poly) -> str:
+    """str(_factor_expr(poly))."""
+    from .ratfun import _poly_text
+
+    return _poly_text(_printed_terms(_lex_signed(poly)))
+
+
+def _rank_fast(poly):
+    """_factor_rank(_factor_expr(poly)): fewest terms, then the text."""
+    return (len(poly), _factor_text_fast(poly))
+
+
+@lru_cache(maxsize=1 << 16)
+def _side_text_fast(poly) -> str:
+    """side_text(_factor_expr(poly))."""
+    from .ratfun import _poly_text
+
+    if len(poly) == 2:
+        def mono_text(mono, k):
+            return _poly_text(((mono, k),))
+
+        (m1, c1), (m2, c2) = sorted(poly, key=lambda t: (-sum(e for _, e in t[0]), mono_text(t[0], 1)))
+        s = 1 if c1 > 0 else -1
+        return f"{mono_text(m1, s * c1)} != {mono_text(m2, -s * c2)}"
+    return f"{_factor_text_fast(poly)} != 0"
+
+
+_GEN = re.compile(r"^(.*?)(\d*)$")
+
+
+def _sympy_gen_key(name: str):
+    """How sympy orders the generators of a polynomial it factors (polyutils._sort_gens: a
+    trailing number compares as a number)."""
+    stem, index = _GEN.match(name).groups()
+    return (stem, int(index) if index else 0)
+
+
+def _sympy_value(fr):
+    """canonical() of a rational function known by its irreducible factors: sympy's factor()
+    makes each factor's leading coefficient (lex, its generators in _sort_gens order) positive
+    and keeps the numeric coefficient in front; built here from the factors, not re-factored."""
+    from sympy.core.mul import _keep_coeff
+
+    c = fr.c
+    parts = []
+    for q, e in fr.f.items():
+        order = sorted(_poly_names(q), key=_sympy_gen_key)
+        lead = max(q, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order))
+        if lead[1] < 0:
+            q = tuple((m, -k) for m, k in q)
+            if e % 2:
+                c = -c
+        parts.append(_poly_expr(q) ** e)
+    return _keep_coeff(sympy.Rational(c.numerator, c.denominator), sympy.Mul(*parts))
+
+
+@lru_cache(maxsize=1 << 14)
+def _choose_fast(poly):
+    """(ratio, value text, a, b, value factors) as _choose_poly gives them."""
+    from .ratfun import FR, _factor_terms
+
+    parts = _solve_parts(poly)
+    if parts is None:
+        return None
+    x, a, b = parts
+    value = _sympy_value(FR(Fraction(-1)) * _factor_terms(b) * _factor_terms(a) ** -1)
+    return x, str(value), tuple(a.items()), tuple(b.items()), _value_polys(a, b)
+
+
+@lru_cache(maxsize=1 << 16)
+def _sample_mod(name: str, seed: int) -> int:
+    from .kinematics import to_mod
+
+    return to_mod(sample_value(name, seed))
+
+
+def _poly_mod(poly, p: dict) -> int:
+    from .kinematics import PRIME
+
+    out = 0
+    for mono, k in poly:
+        t = k
+        for name, e in mono:
+            t = t * pow(p[name], e, PRIME)
+        out += t
+    return out % PRIME
+
+
+def _verify_fast(cells, names, den_polys, den_factors, r, c, f, ch):
+    """_verify for the fast path: the later joints (rows) still driven under f = 0, or None when
+    the condition is inadmissible or useless."""
+    from .kinematics import PRIME, det_mod
+
+    x, _value, a, b, vpolys = ch
+    n = len(cells)
+    later_candidates = [rr for rr in range(r + 1, n) if not cells[rr][c].is_zero()]
+    side_polys = list(dict.fromkeys(den_factors + list(vpolys)))
+    later_nonzero: set = set()
+    det_nonzero = witnessed = False
+    for seed in WITNESS_SEEDS:
+        p = {nm: _sample_mod(nm, seed) for nm in names if nm != x}
+        den = _poly_mod(a, p)
+        if den == 0:
+            continue
+        xv = -_poly_mod(b, p) * pow(den, -1, PRIME) % PRIME
+        if xv == 0:
+            continue
+        p[x] = xv
+        if any(_poly_mod(q, p) == 0 for q in side_polys):
+            continue
+        vals = {q: _poly_mod(q, p) for q in den_polys}
+        if any(v == 0 for v in vals.values()):
+            continue
+        witnessed = True
+
+        def value(rr, cc):
+            cell = cells[rr][cc]
+            if cell.is_zero():
+                return 0
+            v = cell.c.numerator * pow(cell.c.denominator, -1, PRIME) % PRIME
+            for q, e in cell.f.items():
+                w = vals[q] if e < 0 else vals.get(q)
+                if w is None:
+                    w = vals[q] = _poly_mod(q, p)
+                v = v * pow(w, e, PRIME) % PRIME  # e < 0: the inverse (w != 0 here)
+            return v
+
+        for rr in later_candidates:
+            if rr not in later_nonzero and value(rr, c) != 0:
+                later_nonzero.add(rr)
+        if not det_nonzero:
+            det_nonzero = det_mod([[value(i, j) for j in range(n)] for i in range(n)]) != 0
+        if det_nonzero and len(later_nonzero) == len(later_candidates):
+            break
+    if not witnessed and f in den_polys:
+        return None  # f divides a denominator: every admissible point is excluded
+    # an irreducible non-zero factor of a later entry vanishes on f = 0 only if it is f
+    later_nonzero.update(rr for rr in later_candidates if f not in cells[rr][c].f)
+    if not later_nonzero:
+        return None
+    if not det_nonzero:
+        sub = {symbol(x): -_poly_sympy(dict(b)) / _poly_sympy(dict(a))}
+        A = sympy.Matrix([[y.to_sympy() for y in row] for row in cells])
+        if sympy.cancel(A.xreplace(sub).det(method="berkowitz")) == 0:
+            return None
+    return tuple(sorted(later_nonzero))
 
 
 def is_jump_over_capable(A: sympy.Matrix, inputs: Sequence[int]) -> bool:
