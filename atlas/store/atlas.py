@@ -181,6 +181,35 @@ def _chunks(seq: list, n: int = 400):
         yield seq[i : i + n]
 
 
+def _compiled_insert(dialect, table, cols: tuple):
+    c = insert(table).compile(dialect=dialect, column_keys=list(cols))
+    names = list(c.positiontup) if c.positional else None
+    procs = {col: table.c[col].type.bind_processor(dialect) for col in cols}
+    return str(c), names, {k: f for k, f in procs.items() if f is not None}
+
+
+_COMPILED: dict = {}
+
+
+def _insert_many(conn, table, rows: list[dict]) -> None:
+    """``conn.execute(insert(table), rows)`` without SQLAlchemy's per-row parameter handling (half
+    the write time at 10^5 rows): the INSERT compiled once per dialect, table and columns, each
+    value put through its column type's bind processor, and the rows handed to the driver's
+    executemany in the dialect's parameter style."""
+    cols = tuple(rows[0])
+    k = (conn.dialect.name, conn.dialect.paramstyle, table.name, cols)
+    if k not in _COMPILED:
+        _COMPILED[k] = _compiled_insert(conn.dialect, table, cols)
+    sql, names, procs = _COMPILED[k]
+    if procs:
+        rows = [{c: (procs[c](v) if c in procs else v) for c, v in r.items()} for r in rows]
+    if names is not None:
+        params = [tuple(r[n] for n in names) for r in rows]
+    else:
+        params = rows
+    conn.exec_driver_sql(sql, params)
+
+
 def _write_batch(conn, batch: list[_Prepared], run_id: int | None, rep: "WriteReport") -> None:
     """One transaction's worth of records, with Core executemany: one INSERT per table.
 
@@ -210,7 +239,7 @@ def _write_batch(conn, batch: list[_Prepared], run_id: int | None, rep: "WriteRe
                 _fill_new(p, run_id)
             new[p.rec.key] = p
     if new:
-        conn.execute(insert(G), [p.row for p in new.values()])
+        _insert_many(conn, G, [p.row for p in new.values()])
         for part in _chunks(list(new)):
             for k, gid in conn.execute(select(G.c.key, G.c.id).where(G.c.key.in_(part))):
                 ids[k] = gid
@@ -237,7 +266,7 @@ def _write_batch(conn, batch: list[_Prepared], run_id: int | None, rep: "WriteRe
                 units.append({"grm_id": gid, "unit": u})
     for table, rows in ((E, entries), (D, decs), (U, units), (J, jumps)):
         if rows:
-            conn.execute(insert(table), rows)
+            _insert_many(conn, table, rows)
     # jointed: none of its decompositions, stored or new, is all-disjointed
     fix = [{"b_id": gid, "b_jointed": not any(hd.values())} for gid, hd in have_decs.items() if flag[gid] != (not any(hd.values()))]
     if fix:
