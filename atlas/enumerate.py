@@ -11,12 +11,14 @@ deterministic order; no database is involved.
 """
 from __future__ import annotations
 
+import gc
 import heapq
 import json
 import multiprocessing as mp
 import os
 import time
 from collections import Counter
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from math import comb
@@ -912,11 +914,45 @@ def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> lis
     return Generator(n, _items(n, budget, units, jointed), budget).partition(count)
 
 
+_GC_DEPTH = [0]
+
+
+@contextmanager
+def fewer_collections():
+    """Run the cyclic garbage collector less often: an enumeration allocates millions of
+    short-lived containers and almost no cycles, and with the default thresholds the collector's
+    passes over the long-lived caches took about a tenth of a run (measured: 7.9 against 7.1 CPU s
+    on 3 DOF up to 13 links). What exists on entry (modules, caches) is frozen out of the passes.
+    Nested uses act at the outermost level only; the previous settings come back on exit."""
+    if _GC_DEPTH[0]:
+        _GC_DEPTH[0] += 1
+        try:
+            yield
+        finally:
+            _GC_DEPTH[0] -= 1
+        return
+    old = gc.get_threshold()
+    _GC_DEPTH[0] = 1
+    gc.freeze()
+    gc.set_threshold(50_000, 50, 100)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        gc.unfreeze()
+        _GC_DEPTH[0] = 0
+
+
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True):
     """Process the shard_index-th of shard_count disjoint parts of the candidate stream (sets of
     prefixes of balanced subtree sizes: no shard walks another's part).
 
     Returns (records by key, stats); records hold every decomposition seen in this shard."""
+    with fewer_collections():
+        return _run_shard(params, n, shard_index, shard_count, with_jump_over)
+
+
+def _run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool):
     budget = params.max_links - (n + 1)
     only = params.jointed == "only"
     # A mechanism is jointed only if none of its compositions is all-disjointed, so --jointed
@@ -1081,7 +1117,8 @@ def enumerate_grms(
                 progress(1)
             yield p
 
-    out, st = merge(parts())
+    with fewer_collections():
+        out, st = merge(parts())
     if stats_out is not None:
         stats_out.merge(st)
     return out

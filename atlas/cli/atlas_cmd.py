@@ -321,7 +321,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 
     SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
     interrupted; every transaction is whole, and running the same command again completes it."""
-    from ..enumerate import Params, Stats, iter_parts, merge, parse_dof, tasks_for, unit_names
+    from ..enumerate import Params, Stats, fewer_collections, iter_parts, merge, parse_dof, tasks_for, unit_names
 
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
@@ -345,7 +345,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
             names += unit_names(unit_set, k)
         A.sync_units(store, names)
         tasks = tasks_for(params, jobs, shards)
-        with progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
+        with fewer_collections(), progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
             held = []
             parts = iter_parts(tasks, jobs, scheduler)
             for recs, st in parts:
