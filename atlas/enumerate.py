@@ -11,14 +11,12 @@ deterministic order; no database is involved.
 """
 from __future__ import annotations
 
-import gc
 import heapq
 import json
 import multiprocessing as mp
 import os
 import time
 from collections import Counter
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from math import comb
@@ -31,6 +29,7 @@ from .compose import Composed, Disjointed, Item, Jointed, compose, describe, ite
 from .exprs import ratio_name, sample_value
 from .kinematics import det_mod, to_mod, tsai_mod, tsai_numeric
 from .model import GRMError
+from .runtime import fewer_collections
 from .unitwise import unitwise_factored_cached, unitwise_mod, unitwise_numeric
 
 UNIT_SETS = ("published", "extended")
@@ -912,35 +911,6 @@ def pruned_cuts(n: int, budget: int, items: Sequence[ItemInfo], units: str, join
 @lru_cache(maxsize=8)
 def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> list[list[tuple[int, ...]]]:
     return Generator(n, _items(n, budget, units, jointed), budget).partition(count)
-
-
-_GC_DEPTH = [0]
-
-
-@contextmanager
-def fewer_collections():
-    """Run the cyclic garbage collector less often: an enumeration allocates millions of
-    short-lived containers and almost no cycles, and with the default thresholds the collector's
-    passes over the long-lived caches took about a tenth of a run (measured: 7.9 against 7.1 CPU s
-    on 3 DOF up to 13 links). What exists on entry (modules, caches) is frozen out of the passes.
-    Nested uses act at the outermost level only; the previous settings come back on exit."""
-    if _GC_DEPTH[0]:
-        _GC_DEPTH[0] += 1
-        try:
-            yield
-        finally:
-            _GC_DEPTH[0] -= 1
-        return
-    old = gc.get_threshold()
-    _GC_DEPTH[0] = 1
-    gc.freeze()
-    gc.set_threshold(50_000, 50, 100)
-    try:
-        yield
-    finally:
-        gc.set_threshold(*old)
-        gc.unfreeze()
-        _GC_DEPTH[0] = 0
 
 
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True):

@@ -321,7 +321,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 
     SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
     interrupted; every transaction is whole, and running the same command again completes it."""
-    from ..enumerate import Params, Stats, fewer_collections, iter_parts, merge, parse_dof, tasks_for, unit_names
+    from ..enumerate import Params, Stats, iter_parts, merge, parse_dof, tasks_for, unit_names
+    from ..runtime import fewer_collections
 
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID

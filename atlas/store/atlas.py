@@ -14,6 +14,7 @@ from sqlalchemy.orm import selectinload
 
 from ..lazy import lazy_attr, lazy_module
 from ..model import GRM, GRMError
+from ..runtime import fewer_collections
 from .db import Store, dumps, versions
 from .models import DecompositionRow, EntryRow, GRMRow, GRMUnitRow, JumpOverRow, Run, UnitRow
 
@@ -301,11 +302,12 @@ def add_records(store: Store, records: Iterable[GRMRecord], run_id: int | None =
         rep.decompositions_added += part.decompositions_added
         batch.clear()
 
-    for rec in records:
-        batch.append(_prepare(rec))
-        if len(batch) >= BATCH:
-            flush()
-    flush()
+    with fewer_collections():
+        for rec in records:
+            batch.append(_prepare(rec))
+            if len(batch) >= BATCH:
+                flush()
+        flush()
     return rep
 
 
