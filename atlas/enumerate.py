@@ -997,7 +997,9 @@ def merge(parts: Iterable[tuple[dict, Stats]]) -> tuple[list[GRMRecord], Stats]:
 
 def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jump_over: bool = True) -> list[tuple]:
     """Independent shard tasks: (params, dof, shard index, shard count, with_jump_over)."""
-    k = shards or max(8, 4 * jobs)
+    # 8 per worker: the parts are equal in multisets, not in work (their candidates differ by up
+    # to ~25% at 3 DOF), so the last part's wait, while the other workers idle, must be short
+    k = shards or max(8, 8 * jobs)
     out = []
     for n in params.dofs:
         if params.max_links - (n + 1) < 0:

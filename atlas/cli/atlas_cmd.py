@@ -312,7 +312,7 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
 @click.option("--jobs", "-j", type=bounded(1, 256), default=1, show_default=True, help="Worker processes.")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="Run the shards on a Dask scheduler (tcp://host:port).")
 @click.option("--shards", type=bounded(1, 100000), default=None, metavar="K",
-              help="Shard tasks per DOF (default: max(8, 4 x jobs)); the atlas does not depend on it.")
+              help="Shard tasks per DOF (default: max(8, 8 x jobs)); the atlas does not depend on it.")
 @db_option
 @quiet_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
