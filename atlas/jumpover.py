@@ -652,12 +652,9 @@ def _sympy_gen_key(name: str):
     return (stem, int(index) if index else 0)
 
 
-def _sympy_value(fr):
-    """canonical() of a rational function known by its irreducible factors: sympy's factor()
-    makes each factor's leading coefficient (lex, its generators in _sort_gens order) positive
-    and keeps the numeric coefficient in front; built here from the factors, not re-factored."""
-    from sympy.core.mul import _keep_coeff
-
+def _sympy_signed(fr):
+    """fr's coefficient and factors with each factor signed as sympy's factor() signs it: its
+    leading coefficient (lex, its generators in _sort_gens order) positive."""
     c = fr.c
     parts = []
     for q, e in fr.f.items():
@@ -667,8 +664,49 @@ def _sympy_value(fr):
             q = tuple((m, -k) for m, k in q)
             if e % 2:
                 c = -c
-        parts.append(_poly_expr(q) ** e)
-    return _keep_coeff(sympy.Rational(c.numerator, c.denominator), sympy.Mul(*parts))
+        parts.append((q, e))
+    return c, parts
+
+
+def _sympy_value(fr):
+    """canonical() of a rational function known by its irreducible factors, built from them (the
+    numeric coefficient kept in front, as factor() keeps it), not re-factored."""
+    from sympy.core.mul import _keep_coeff
+
+    c, parts = _sympy_signed(fr)
+    return _keep_coeff(sympy.Rational(c.numerator, c.denominator), sympy.Mul(*[_poly_expr(q) ** e for q, e in parts]))
+
+
+def _value_text(fr) -> str:
+    """str(_sympy_value(fr)), printed here as sympy's StrPrinter prints a product: the sign, then
+    the numerator's items, then '/' and the denominator's (in parentheses when more than one), the
+    items in sympy's factor order -- the number first, the symbols by name, then the sums. With
+    more than one sum the sums' own order is sympy's (a sort key over their terms): printed by
+    sympy."""
+    from .ratfun import _poly_text
+
+    c, parts = _sympy_signed(fr)
+    sums = [(q, e) for q, e in parts if len(q) > 1]
+    if len(sums) > 1:
+        return str(_sympy_value(fr))
+    syms = sorted(((q[0][0][0][0], e) for q, e in parts if len(q) == 1), key=lambda t: t[0])
+    items = syms + [(f"({_poly_text(_printed_terms(q))})", e) for q, e in sums]
+    if c == 1 and len(items) == 1 and (items[0][1] < -1 or items[0][1] == 1):
+        # not a product: a lone power x**(-2), or the factor itself (a sum without parentheses)
+        t, e = items[0]
+        return (t[1:-1] if sums else t) if e == 1 else f"{t}**({e})"
+    if c == -1 and not syms and len(sums) == 1 and sums[0][1] == 1:
+        # factor()'s _keep_coeff: -1 times a lone sum is the sum negated term by term
+        q = sums[0][0]
+        return _poly_text(_printed_terms(tuple((m, -k) for m, k in q)))
+    sign = "-" if c < 0 else ""
+    p, d = abs(c.numerator), c.denominator
+    num = ([str(p)] if p != 1 else []) + [t if e == 1 else f"{t}**{e}" for t, e in items if e > 0]
+    den = ([str(d)] if d != 1 else []) + [t if e == -1 else f"{t}**{-e}" for t, e in items if e < 0]
+    out = sign + ("*".join(num) or "1")
+    if den:
+        out += "/" + (den[0] if len(den) == 1 else "(" + "*".join(den) + ")")
+    return out
 
 
 @lru_cache(maxsize=1 << 14)
@@ -680,8 +718,9 @@ def _choose_fast(poly):
     if parts is None:
         return None
     x, a, b = parts
-    value = _sympy_value(FR(Fraction(-1)) * _factor_terms(b) * _factor_terms(a) ** -1)
-    return x, str(value), tuple(a.items()), tuple(b.items()), _value_polys(a, b)
+    fb, fa = _factor_terms(b), _factor_terms(a)
+    vpolys = tuple(q for fr in (fb, fa) for q, e in fr.f.items() if e > 0 and len(q) > 1)
+    return x, _value_text(FR(Fraction(-1)) * fb * fa ** -1), tuple(a.items()), tuple(b.items()), vpolys
 
 
 @lru_cache(maxsize=1 << 16)

@@ -79,3 +79,24 @@ def test_value_with_a_rational_coefficient():
     # 2*e_1_3*e_7_6 - 3: solved for e_1_3 the value is 3/(2*e_7_6)
     q = next(iter(_factor_terms({(("e_1_3", 1), ("e_7_6", 1)): 2, (): -3}).f))
     assert J._choose_fast(q)[:2] == ("e_1_3", "3/(2*e_7_6)")
+
+
+irreducible = polynomial.map(_factor_terms).map(lambda fr: [q for q in fr.f if len(q) > 1]).filter(bool).map(lambda qs: qs[0])
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.tuples(st.sampled_from(NAMES), st.integers(-3, 3).filter(bool)), max_size=4, unique_by=lambda t: t[0]),
+    st.lists(st.tuples(irreducible, st.integers(-2, 2).filter(bool)), max_size=2, unique_by=lambda t: t[0]),
+    st.fractions(min_value=-5, max_value=5, max_denominator=6).filter(bool),
+)
+def test_value_text_is_sympys_canonical_text(syms, sums, c):
+    from atlas.exprs import canonical
+    from atlas.ratfun import FR
+
+    fr = FR(c)
+    for name, e in syms:
+        fr = fr * FR.var(name, e)
+    for q, e in sums:
+        fr = fr * FR(1, {q: e})
+    assert J._value_text(fr) == str(canonical(fr.to_sympy()))
