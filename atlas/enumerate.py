@@ -27,9 +27,9 @@ from . import units as catalogue
 from .canonical import Canonical, analyse, canonicalize
 from .compose import Composed, Disjointed, Item, Jointed, compose, describe, item_to_json
 from .exprs import ratio_name, sample_value
-from .kinematics import det_mod, to_mod, tsai_mod, tsai_numeric
+from .kinematics import det_mod, sample_mod, tsai_mod_rows, tsai_numeric
 from .model import GRMError
-from .unitwise import unitwise_factored_cached, unitwise_mod, unitwise_numeric
+from .unitwise import unitwise_factored_cached, unitwise_mod_rows, unitwise_numeric
 
 UNIT_SETS = ("published", "extended")
 _clock = time.process_time
@@ -657,12 +657,12 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
     t0 = _clock() if times is not None else 0.0
     comp = compose(n, items)
     st = analyse(comp.grm)
-    names = [ratio_name(j, k) for j, k in comp.grm.gear_pairs]
+    gears = comp.grm.gear_pairs  # = the circuits' order
     # Exact arithmetic modulo a 61-bit prime at a pseudo-random point: agreement there is
     # agreement of the rational functions except with probability ~1e-18 (tests check exactly).
     for s in (seed, seed + 1, seed + 2):
-        point = {nm: to_mod(sample_value(nm, s)) for nm in names}
-        A_t = tsai_mod(st, point)
+        vals = [sample_mod(ratio_name(j, k), s) for j, k in gears]
+        A_t = tsai_mod_rows(st, vals)
         if A_t is not None and det_mod(A_t) != 0:
             break
     else:
@@ -670,9 +670,9 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
             times["checks"] += _clock() - t0
         return Candidate("singular")
     try:
-        A_u = unitwise_mod(comp, point)
+        A_u = unitwise_mod_rows(comp, vals)
     except ZeroDivisionError:  # a gain's denominator vanishes at this point: use exact rationals
-        point = {nm: sample_value(nm, s) for nm in names}
+        point = {nm: sample_value(nm, s) for nm in (ratio_name(j, k) for j, k in gears)}
         A_u, A_t = unitwise_numeric(comp, point), tsai_numeric(st, point)
     if A_u != A_t:
         raise MismatchError(f"unit-by-unit and Tsai disagree for {describe(items, comp.grm.inputs)}")

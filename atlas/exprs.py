@@ -27,6 +27,7 @@ def symbol(name: str) -> sympy.Symbol:
     return sympy.Symbol(name)
 
 
+@lru_cache(maxsize=1 << 16)  # called per gear pair of every candidate; few distinct pairs
 def ratio_name(j, k) -> str:
     """The ratio symbol of gear pair [j, k] (docs/THEORY.md section 2): e_k_j."""
     return f"e_{link_token(k)}_{link_token(j)}"
@@ -212,6 +213,7 @@ def text(expr) -> str:
     return str(expr)
 
 
+@lru_cache(maxsize=1 << 16)  # a blake2b per call otherwise; few distinct (name, seed)
 def sample_value(name: str, seed: int = 0) -> Fraction:
     """A deterministic pseudo-random non-zero rational for one symbol (independent of hash seeds)."""
     h = hashlib.blake2b(f"{seed}:{name}".encode(), digest_size=8).digest()

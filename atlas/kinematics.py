@@ -8,6 +8,7 @@ circuit equations determine the rest.
 from __future__ import annotations
 
 from fractions import Fraction
+from functools import lru_cache
 from typing import Iterable, Sequence
 
 import sympy
@@ -202,46 +203,75 @@ def to_mod(x: Fraction) -> int:
     return x.numerator * pow(x.denominator, -1, PRIME) % PRIME
 
 
+@lru_cache(maxsize=1 << 16)
+def sample_mod(name: str, seed: int) -> int:
+    """to_mod(sample_value(name, seed)), once per (name, seed)."""
+    return to_mod(sample_value(name, seed))
+
+
 def solve_mod(parent, circuits, driven: Sequence, values: dict) -> dict | None:
     """solve_numeric modulo PRIME (values: ratio name -> residue); None if singular there."""
+    return solve_mod_rows(parent, circuits, driven, [values[ratio_name(c.j, c.k)] for c in circuits])
+
+
+def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
+    """solve_mod with the ratio residue of each circuit given in circuit order.
+
+    Gauss-Jordan on sparse rows (dicts): a circuit equation names only the links of its path,
+    and a dense row of every unknown costs more than the elimination itself."""
     layout = _layout(parent, circuits, driven)
     if layout is None:
         return None
     unknown, rows, col, dcol = layout
-    nu, nd = len(unknown), len(driven)
+    nu = len(unknown)
     P = PRIME
     aug = []
-    for coef, name in rows:
-        e = values[name]
-        row = [0] * (nu + nd)
+    for (coef, _name), e in zip(rows, row_values):
+        row: dict = {}
         for v, (a, b) in coef.items():
-            val = (a + b * e) % P
-            if v in col:
-                row[col[v]] = (row[col[v]] + val) % P
+            i = col.get(v)
+            if i is None:
+                i = nu + dcol[v]
+                row[i] = (row.get(i, 0) - a - b * e) % P
             else:
-                row[nu + dcol[v]] = (row[nu + dcol[v]] - val) % P
-        aug.append(row)
+                row[i] = (row.get(i, 0) + a + b * e) % P
+        aug.append({i: x for i, x in row.items() if x})
     for c in range(nu):
-        piv = next((r for r in range(c, nu) if aug[r][c]), None)
+        piv = next((r for r in range(c, nu) if c in aug[r]), None)
         if piv is None:
             return None
         aug[c], aug[piv] = aug[piv], aug[c]
         inv = pow(aug[c][c], -1, P)
-        rowc = [x * inv % P for x in aug[c]]
+        rowc = {i: x * inv % P for i, x in aug[c].items()}
         aug[c] = rowc
         for r in range(nu):
-            f = aug[r][c]
-            if r != c and f:
-                aug[r] = [(x - f * y) % P for x, y in zip(aug[r], rowc)]
+            if r == c:
+                continue
+            ar = aug[r]
+            f = ar.get(c)
+            if f:
+                for i, y in rowc.items():
+                    x = (ar.get(i, 0) - f * y) % P
+                    if x:
+                        ar[i] = x
+                    else:
+                        ar.pop(i, None)
+    nd = len(driven)
     out = {v: [int(v == d) for d in driven] for v in driven}
     for v, i in col.items():
-        out[v] = aug[i][nu:]
+        ai = aug[i]
+        out[v] = [ai.get(nu + t, 0) for t in range(nd)]
     return out
 
 
 def tsai_mod(st: Structure, values: dict) -> list[list[int]] | None:
+    return tsai_mod_rows(st, [values[ratio_name(c.j, c.k)] for c in st.circuits])
+
+
+def tsai_mod_rows(st: Structure, row_values: Sequence[int]) -> list[list[int]] | None:
+    """tsai_mod with the residue of each circuit's ratio in circuit (= gear pair) order."""
     g = st.grm
-    sol = solve_mod(st.parent, st.circuits, list(g.primary[1:]), values)
+    sol = solve_mod_rows(st.parent, st.circuits, g.primary[1:], row_values)
     if sol is None:
         return None
     return [[sol[inp][r] for inp in g.inputs] for r in range(g.dof)]

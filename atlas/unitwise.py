@@ -77,10 +77,15 @@ def _matrix(comp: Composed, gains, one, zero):
 
 def _columns(comp: Composed, gains, one, zero):
     """The columns of A, one per MTL of comp (of every item, even when comp is a single item)."""
+    return _columns_of_gains(comp, [[gains(pl) for pl in pls] for pls in comp.placements], one, zero)
+
+
+def _columns_of_gains(comp: Composed, item_gains, one, zero):
+    """The columns of A from the gains of every placement (item_gains[i][p]: the gain entries of
+    placement p of item i)."""
     n = comp.dof
     cols = []
-    for it, pls in zip(comp.items, comp.placements):
-        g = [gains(pl) for pl in pls]
+    for it, g in zip(comp.items, item_gains):
         if isinstance(it, Disjointed):
             col, acc = [zero] * n, one
             for r, gg in enumerate(g):
@@ -203,14 +208,16 @@ def unitwise_factored_cached(comp: Composed, rename: dict):
 PRIME = (1 << 61) - 1
 
 
-def _compile_mod(expr):
+def _compile_mod(expr, index=None):
+    """A function of env (ratio name -> residue; with ``index``, a sequence of residues in which
+    the ratio named nm is env[index[nm]])."""
     if expr.is_Symbol:
-        name = expr.name
+        name = expr.name if index is None else index[expr.name]
         return lambda env: env[name]
     if expr.is_Rational:
         val = int(expr.p) * pow(int(expr.q), -1, PRIME) % PRIME
         return lambda env: val
-    args = [_compile_mod(a) for a in expr.args]
+    args = [_compile_mod(a, index) for a in expr.args]
     if expr.is_Add:
         return lambda env: sum(a(env) for a in args) % PRIME
     if expr.is_Mul:
@@ -229,20 +236,35 @@ def _compile_mod(expr):
 
 
 @lru_cache(maxsize=None)
-def _compiled_mod(unit_name: str):
-    return [_compile_mod(sympy.sympify(g)) for g in get(unit_name).gain_entries()]
+def _compiled_mod_positional(unit_name: str):
+    """(number of gear pairs, gain functions of the tuple of the unit's ratio residues in the
+    order of its gear pairs)."""
+    from .exprs import ratio_name
+
+    u = get(unit_name)
+    index = {ratio_name(j, k): i for i, (j, k) in enumerate(u.gears)}
+    return len(u.gears), tuple(_compile_mod(sympy.sympify(g), index) for g in u.gain_entries())
 
 
-class _Mod(int):
-    """An int mod PRIME that _matrix can add and multiply."""
+def unitwise_mod_rows(comp: Composed, gear_values) -> list[list[int]]:
+    """unitwise_mod with the residue of each gear pair of comp.grm given in gear-pair order.
 
-    def __add__(self, o):
-        return _Mod((int(self) + int(o)) % PRIME)
-
-    def __mul__(self, o):
-        return _Mod(int(self) * int(o) % PRIME)
-
-    __radd__, __rmul__ = __add__, __mul__
+    A composition's gear pairs are its placements' gear pairs in placement order (each unit's in
+    the order of its catalogue entry), so each placement takes the next values: no ratio names.
+    The products are reduced modulo PRIME once, at the end (Python's ints do not overflow)."""
+    pos = 0
+    item_gains = []
+    for pls in comp.placements:
+        g = []
+        for pl in pls:
+            k, funcs = _compiled_mod_positional(pl.unit)
+            env = gear_values[pos : pos + k]
+            pos += k
+            g.append([f(env) for f in funcs])
+        item_gains.append(g)
+    cols = _columns_of_gains(comp, item_gains, 1, 0)
+    n = comp.dof
+    return [[cols[c][r] % PRIME for c in range(n)] for r in range(n)]
 
 
 def unitwise_mod(comp: Composed, values: dict) -> list[list[int]]:
@@ -250,11 +272,4 @@ def unitwise_mod(comp: Composed, values: dict) -> list[list[int]]:
     pow) when a gain's denominator vanishes at the point."""
     from .exprs import ratio_name
 
-    def gains(pl):
-        u = get(pl.unit)
-        m = pl.mapping()
-        env = {ratio_name(j, k): values[ratio_name(m[j], m[k])] for j, k in u.gears}
-        return [_Mod(f(env)) for f in _compiled_mod(pl.unit)]
-
-    rows = _matrix(comp, gains, _Mod(1), _Mod(0))
-    return [[int(x) for x in r] for r in rows]
+    return unitwise_mod_rows(comp, [values[ratio_name(j, k)] for j, k in comp.grm.gear_pairs])
