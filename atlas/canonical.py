@@ -313,36 +313,51 @@ class Canonical:
     column_order: tuple[int, ...]  # canonical column c comes from original column column_order[c]
 
 
+class _Graph(pynauty.Graph):
+    """A pynauty.Graph built in one go: pynauty's constructor checks every vertex number and
+    copies every list, which costs more than nauty itself on these small graphs, and the
+    encoding is valid by construction (vertices 0..nv-1, a partition of all of them)."""
+
+    def __init__(self, nv: int, adjacency: dict, partition: list):
+        self.number_of_vertices = nv
+        self.directed = False
+        self._adjacency_dict = adjacency
+        self._vertex_coloring = partition if len(partition) > 1 else []
+
+
 def _encode(st: Structure):
     roles = _roles(st)
     links = st.links
+    nl = len(links)
     idx = {v: i for i, v in enumerate(links)}
-    thin = sorted(st.parent)  # one thin edge per non-base link (child)
+    parent = st.parent
+    thin = sorted(parent)  # one thin edge per non-base link (child)
     axes = sorted(st.groups)
-    nv = len(links) + len(thin) + len(st.circuits) + len(axes)
-    adj: dict[int, list[int]] = {i: [] for i in range(nv)}
+    nt, nc = len(thin), len(st.circuits)
+    nv = nl + nt + nc + len(axes)
     colours = [[] for _ in range(N_CLASSES)]
     for v in links:
         colours[roles[v]].append(idx[v])
-    off = len(links)
+    adj: dict[int, list[int]] = {i: [] for i in range(nl)}
+    off = nl
     for t, v in enumerate(thin):
-        tv = off + t
-        colours[CLASS_THIN].append(tv)
-        adj[tv] += [idx[v], idx[st.parent[v]]]
-    off += len(thin)
+        adj[off + t] = [idx[v], idx[parent[v]]]
+    colours[CLASS_THIN] = list(range(off, off + nt))
+    off += nt
     for t, c in enumerate(st.circuits):
-        gv = off + t
-        colours[CLASS_GEAR].append(gv)
-        adj[gv] += [idx[c.j], idx[c.k]]
-    off += len(st.circuits)
+        adj[off + t] = [idx[c.j], idx[c.k]]
+    colours[CLASS_GEAR] = list(range(off, off + nc))
+    off += nc
     axis_v = {a: off + t for t, a in enumerate(axes)}
+    for a in axes:
+        adj[axis_v[a]] = []
+    plabel = st.plabel
     for t, v in enumerate(thin):
-        adj[axis_v[st.plabel[v]]].append(len(links) + t)
+        adj[axis_v[plabel[v]]].append(nl + t)
     colours[CLASS_AXIS] = list(axis_v.values())
     sizes = tuple(len(c) for c in colours)
     partition = [set(c) for c in colours if c]
-    graph = pynauty.Graph(nv, adjacency_dict=adj, vertex_coloring=partition)
-    return graph, sizes, links, roles
+    return _Graph(nv, adj, partition), sizes, links, roles
 
 
 def networkx_encoding(st: Structure):

@@ -217,32 +217,44 @@ def solve_mod(parent, circuits, driven: Sequence, values: dict) -> dict | None:
 def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
     """solve_mod with the ratio residue of each circuit given in circuit order.
 
-    Gauss-Jordan on sparse rows (dicts): a circuit equation names only the links of its path,
-    and a dense row of every unknown costs more than the elimination itself."""
-    layout = _layout(parent, circuits, driven)
-    if layout is None:
-        return None
-    unknown, rows, col, dcol = layout
+    Gauss-Jordan on sparse rows (dicts): a circuit equation names only the links of its path
+    (those of one item of a composition), so a dense row of every unknown costs more than the
+    elimination itself."""
+    dset = set(driven)
+    unknown = [v for v in parent if v not in dset]
     nu = len(unknown)
+    if len(circuits) != nu:
+        return None
+    # one column per unknown, then one per driven link (the right-hand side, negated)
+    col = {v: i for i, v in enumerate(sorted(unknown, key=_sortkey))}
+    rhs = {v: ~i for i, v in enumerate(driven)}  # negative keys: -1, -2, ...
+    col.update(rhs)
     P = PRIME
     aug = []
-    for (coef, _name), e in zip(rows, row_values):
+    for c, e in zip(circuits, row_values):
+        # q_{j,c} - e q_{k,c} = 0 in the edge variables of the two paths
         row: dict = {}
-        for v, (a, b) in coef.items():
-            i = col.get(v)
-            if i is None:
-                i = nu + dcol[v]
-                row[i] = (row.get(i, 0) - a - b * e) % P
-            else:
-                row[i] = (row.get(i, 0) + a + b * e) % P
-        aug.append({i: x for i, x in row.items() if x})
+        for v, s in c.path_j:
+            i = col[v]
+            row[i] = row.get(i, 0) + s
+        for v, s in c.path_k:
+            i = col[v]
+            row[i] = row.get(i, 0) - s * e
+        out = {}
+        for i, x in row.items():
+            x = (x if i >= 0 else -x) % P
+            if x:
+                out[i] = x
+        aug.append(out)
     for c in range(nu):
         piv = next((r for r in range(c, nu) if c in aug[r]), None)
         if piv is None:
             return None
-        aug[c], aug[piv] = aug[piv], aug[c]
-        inv = pow(aug[c][c], -1, P)
-        rowc = {i: x * inv % P for i, x in aug[c].items()}
+        rowc = aug[piv]
+        aug[piv] = aug[c]
+        inv = pow(rowc[c], -1, P)
+        if inv != 1:
+            rowc = {i: x * inv % P for i, x in rowc.items()}
         aug[c] = rowc
         for r in range(nu):
             if r == c:
@@ -255,12 +267,12 @@ def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]
                     if x:
                         ar[i] = x
                     else:
-                        ar.pop(i, None)
-    nd = len(driven)
+                        del ar[i]
     out = {v: [int(v == d) for d in driven] for v in driven}
-    for v, i in col.items():
-        ai = aug[i]
-        out[v] = [ai.get(nu + t, 0) for t in range(nd)]
+    nd = len(driven)
+    for v in unknown:
+        ai = aug[col[v]]
+        out[v] = [ai.get(~t, 0) for t in range(nd)]
     return out
 
 
