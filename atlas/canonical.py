@@ -122,14 +122,13 @@ def analyse(grm: GRM) -> Structure:
     seen_pairs = set()
     circuits = []
     for j, k in grm.gear_pairs:
-        e = _fmt_edge((j, k))
         if j == k:
-            raise GRMError(f"gear pair {e} meshes link {j} with itself")
-        pair = frozenset((j, k))
+            raise GRMError(f"gear pair {_fmt_edge((j, k))} meshes link {j} with itself")
+        pair = (j, k) if j < k else (k, j)
         if pair in seen_pairs:
-            raise GRMError(f"gear pair {e} is repeated")
+            raise GRMError(f"gear pair {_fmt_edge((j, k))} is repeated")
         seen_pairs.add(pair)
-        circuits.append(_circuit(j, k, parent, plabel, cdepth, e))
+        circuits.append(_circuit(j, k, parent, plabel, cdepth, None))
 
     return Structure(grm, parent, plabel, cdepth, groups, tuple(circuits))
 
@@ -231,49 +230,46 @@ def _tree_path(adj, a, b):
 
 
 def _circuit(j, k, parent, plabel, depth, e) -> Circuit:
-    # Thin path j .. lca .. k as a list of (vertex, next-vertex, label).
+    """``e``: how the gear pair is named in a message (None: ``[j, k]``)."""
+    # Thin path j .. lca .. k: up from j to the lowest common ancestor, then down to k.
     up_j, up_k = [j], [k]
     a, b = j, k
-    while depth[a] > depth[b]:
+    da, db = depth[a], depth[b]
+    while da > db:
         a = parent[a]
         up_j.append(a)
-    while depth[b] > depth[a]:
+        da -= 1
+    while db > da:
         b = parent[b]
         up_k.append(b)
+        db -= 1
     while a != b:
         a, b = parent[a], parent[b]
         up_j.append(a)
         up_k.append(b)
-    verts = up_j + up_k[-2::-1]  # j ... lca ... k
-    labels = []
-    for x, y in zip(verts, verts[1:]):
-        labels.append(plabel[x] if parent.get(x) == y else plabel[y])
+    # edge i joins verts[i] and verts[i + 1]; its variable is the link on its child side: the
+    # first nu edges go up (child verts[i]), the others down (child verts[i + 1])
+    nu = len(up_j) - 1
+    child = up_j[:-1] + up_k[-2::-1]
+    labels = [plabel[v] for v in child]
     changes = [i for i in range(1, len(labels)) if labels[i] != labels[i - 1]]
-    if not changes:
-        raise GRMError(
-            f"gear pair {e} has no transfer vertex: links {j} and {k} are coaxial (axis '{labels[0]}') and cannot mesh"
-        )
-    if len(changes) > 1:
+    if len(changes) != 1:
+        e = _fmt_edge((j, k)) if e is None else e
+        if not changes:
+            raise GRMError(
+                f"gear pair {e} has no transfer vertex: links {j} and {k} are coaxial (axis '{labels[0]}') and cannot mesh"
+            )
+        verts = up_j + up_k[-2::-1]
         raise GRMError(
             f"gear pair {e} has {len(changes) + 1} axes on its circuit (path "
             + "-".join(map(str, verts))
             + "); it needs exactly one transfer vertex"
         )
     ci = changes[0]
-    c = verts[ci]
-
-    def signed(seg):
-        # q_{end,start} along seg (start = carrier side) as signed edge variables
-        out = []
-        for x, y in zip(seg, seg[1:]):
-            if parent.get(y) == x:
-                out.append((y, 1))
-            else:
-                out.append((x, -1))
-        return tuple(out)
-
-    path_j = signed(verts[ci::-1])  # from c back to j
-    path_k = signed(verts[ci:])  # from c to k
+    c = up_j[ci] if ci <= nu else up_k[len(up_k) - 1 - (ci - nu)]
+    # q_{j,c} and q_{k,c} as signed edge variables, walking away from the carrier c
+    path_j = tuple((child[i], 1 if i < nu else -1) for i in range(ci - 1, -1, -1))
+    path_k = tuple((child[i], -1 if i < nu else 1) for i in range(ci, len(child)))
     return Circuit(j, k, c, path_j, path_k)
 
 
