@@ -11,6 +11,7 @@ deterministic order; no database is involved.
 """
 from __future__ import annotations
 
+import gc
 import heapq
 import json
 import multiprocessing as mp
@@ -912,11 +913,27 @@ def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> lis
     return Generator(n, _items(n, budget, units, jointed), budget).partition(count)
 
 
+# A shard allocates millions of short-lived acyclic objects while its records (and sympy's caches)
+# stay alive: with the default thresholds the collector's full passes over everything alive took
+# about a tenth of a 3 DOF / 13 links run (charged to whichever stage triggered them) and found
+# almost nothing. During a shard, full passes are rare; the young generations are still collected.
+_SHARD_GC_FULL_THRESHOLD = 1000
+
+
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True):
     """Process the shard_index-th of shard_count disjoint parts of the candidate stream (sets of
     prefixes of balanced subtree sizes: no shard walks another's part).
 
     Returns (records by key, stats); records hold every decomposition seen in this shard."""
+    thresholds = gc.get_threshold()
+    gc.set_threshold(thresholds[0], thresholds[1], max(thresholds[2], _SHARD_GC_FULL_THRESHOLD))
+    try:
+        return _run_shard(params, n, shard_index, shard_count, with_jump_over)
+    finally:
+        gc.set_threshold(*thresholds)
+
+
+def _run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool):
     budget = params.max_links - (n + 1)
     only = params.jointed == "only"
     # A mechanism is jointed only if none of its compositions is all-disjointed, so --jointed
