@@ -139,44 +139,14 @@ def build_tree(base, links, turning_pairs):
     Returns (parent, axis of the edge to the parent, depth, groups) of the canonical form.
     """
     adj: dict[int, list[tuple[int, str]]] = {v: [] for v in links}
-    uf = {v: v for v in links}
-
-    def find(v):
-        while uf[v] != v:
-            uf[v] = uf[uf[v]]
-            v = uf[v]
-        return v
-
     for a, b, lab in turning_pairs:
-        if a == b:
-            raise GRMError(f"turning pair {_fmt_edge((a, b, lab))} joins link {a} to itself")
-        ra, rb = find(a), find(b)
-        if ra == rb:
-            path = _tree_path(adj, a, b)
-            raise GRMError(
-                f"turning pairs form a cycle: {_fmt_edge((a, b, lab))} closes the loop through links "
-                + "-".join(map(str, path))
-            )
-        uf[ra] = rb
         adj[a].append((b, lab))
         adj[b].append((a, lab))
-
-    # Root the tree at the base.
-    depth = {base: 0}
-    tparent: dict[int, int] = {}
-    tlabel: dict[int, str] = {}
-    dq = deque([base])
-    while dq:
-        u = dq.popleft()
-        for w, lab in sorted(adj[u], key=lambda t: (t[0], t[1])):
-            if w not in depth:
-                depth[w] = depth[u] + 1
-                tparent[w] = u
-                tlabel[w] = lab
-                dq.append(w)
-    missing = sorted(links - set(depth))
-    if missing:
-        raise GRMError(f"link {missing[0]} is not connected to the base {base} by turning pairs")
+    depth, tparent, tlabel = _bfs(base, adj)
+    # n - 1 edges reaching all n links are a spanning tree: no self-loop, cycle or second part
+    # (composed GRMs, the bulk of the work); otherwise find the first offending pair for the message
+    if len(turning_pairs) != len(links) - 1 or len(depth) != len(links):
+        _tree_errors(base, links, turning_pairs, depth)
 
     # Each axis label must be one connected group of turning pairs.
     by_label: dict[str, set[int]] = {}
@@ -208,6 +178,56 @@ def build_tree(base, links, turning_pairs):
         cdepth[v] = cdepth[parent[v]] + 1
 
     return parent, plabel, cdepth, groups
+
+
+def _bfs(base, adj):
+    """Depth, parent and axis of the parent edge of every link reached from the base, breadth first
+    (neighbours by link, then axis)."""
+    depth = {base: 0}
+    tparent: dict[int, int] = {}
+    tlabel: dict[int, str] = {}
+    dq = deque([base])
+    while dq:
+        u = dq.popleft()
+        du = depth[u] + 1
+        for w, lab in sorted(adj[u]):
+            if w not in depth:
+                depth[w] = du
+                tparent[w] = u
+                tlabel[w] = lab
+                dq.append(w)
+    return depth, tparent, tlabel
+
+
+def _tree_errors(base, links, turning_pairs, depth):
+    """Raise GRMError for the first turning pair (in the given order) that joins a link to itself
+    or closes a cycle, else for the lowest link the base does not reach."""
+    adj: dict[int, list[tuple[int, str]]] = {v: [] for v in links}
+    uf = {v: v for v in links}
+
+    def find(v):
+        while uf[v] != v:
+            uf[v] = uf[uf[v]]
+            v = uf[v]
+        return v
+
+    for a, b, lab in turning_pairs:
+        if a == b:
+            raise GRMError(f"turning pair {_fmt_edge((a, b, lab))} joins link {a} to itself")
+        ra, rb = find(a), find(b)
+        if ra == rb:
+            path = _tree_path(adj, a, b)
+            raise GRMError(
+                f"turning pairs form a cycle: {_fmt_edge((a, b, lab))} closes the loop through links "
+                + "-".join(map(str, path))
+            )
+        uf[ra] = rb
+        adj[a].append((b, lab))
+        adj[b].append((a, lab))
+    missing = sorted(links - set(depth))
+    if missing:
+        raise GRMError(f"link {missing[0]} is not connected to the base {base} by turning pairs")
+    raise AssertionError("not a spanning tree, yet no offending turning pair")  # pragma: no cover
 
 
 def _tree_path(adj, a, b):

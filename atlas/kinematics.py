@@ -217,7 +217,7 @@ def solve_mod(parent, circuits, driven: Sequence, values: dict) -> dict | None:
 def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
     """solve_mod with the ratio residue of each circuit given in circuit order.
 
-    Gauss-Jordan on sparse rows (dicts): a circuit equation names only the links of its path
+    Elimination on sparse rows (dicts): a circuit equation names only the links of its path
     (those of one item of a composition), so a dense row of every unknown costs more than the
     elimination itself."""
     dset = set(driven)
@@ -226,7 +226,11 @@ def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]
     if len(circuits) != nu:
         return None
     # one column per unknown, then one per driven link (the right-hand side, negated)
-    col = {v: i for i, v in enumerate(sorted(unknown, key=_sortkey))}
+    try:
+        order = sorted(unknown)  # GRM links are ints: the same order as _sortkey's
+    except TypeError:
+        order = sorted(unknown, key=_sortkey)
+    col = {v: i for i, v in enumerate(order)}
     rhs = {v: ~i for i, v in enumerate(driven)}  # negative keys: -1, -2, ...
     col.update(rhs)
     P = PRIME
@@ -246,33 +250,45 @@ def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]
             if x:
                 out[i] = x
         aug.append(out)
+    # Forward elimination, then back substitution: the circuits of an MTL form a chain, so in link
+    # order the system is nearly triangular and little is eliminated (Gauss-Jordan would clear
+    # every pivot column above the diagonal too).
+    invs = []
     for c in range(nu):
         piv = next((r for r in range(c, nu) if c in aug[r]), None)
         if piv is None:
             return None
         rowc = aug[piv]
         aug[piv] = aug[c]
-        inv = pow(rowc[c], -1, P)
-        if inv != 1:
-            rowc = {i: x * inv % P for i, x in rowc.items()}
         aug[c] = rowc
-        for r in range(nu):
-            if r == c:
-                continue
+        x = rowc[c]
+        inv = 1 if x == 1 else P - 1 if x == P - 1 else pow(x, -1, P)
+        invs.append(inv)
+        for r in range(c + 1, nu):
             ar = aug[r]
             f = ar.get(c)
             if f:
+                f = f * inv % P
                 for i, y in rowc.items():
                     x = (ar.get(i, 0) - f * y) % P
                     if x:
                         ar[i] = x
                     else:
                         del ar[i]
-    out = {v: [int(v == d) for d in driven] for v in driven}
     nd = len(driven)
+    sol: list = [None] * nu
+    for c in range(nu - 1, -1, -1):
+        acc = [0] * nd
+        for i, y in aug[c].items():
+            if i < 0:
+                acc[~i] += y
+            elif i > c:
+                acc = [a - y * b for a, b in zip(acc, sol[i])]
+        inv = invs[c]
+        sol[c] = [a * inv % P for a in acc]
+    out = {v: [int(v == d) for d in driven] for v in driven}
     for v in unknown:
-        ai = aug[col[v]]
-        out[v] = [ai.get(~t, 0) for t in range(nd)]
+        out[v] = sol[col[v]]
     return out
 
 
