@@ -156,15 +156,16 @@ def build_tree(base, links, turning_pairs):
     for lab, members in by_label.items():
         root = min(members, key=lambda v: (depth[v], v))
         # connected iff every non-root member's tree parent edge carries the label
+        others = []
         for v in members:
-            if v != root and tlabel.get(v) != lab:
-                raise GRMError(
-                    f"axis '{lab}' is not contiguous: link {v} is on it but not joined to link {root} through it"
-                )
-        roots = [v for v in members if v == root or tlabel.get(v) != lab]
-        if len(roots) != 1:  # pragma: no cover - implied by the check above
-            raise GRMError(f"axis '{lab}' is not contiguous")
-        groups[lab] = (root, tuple(sorted(v for v in members if v != root)))
+            if v != root:
+                if tlabel.get(v) != lab:
+                    raise GRMError(
+                        f"axis '{lab}' is not contiguous: link {v} is on it but not joined to link {root} through it"
+                    )
+                others.append(v)
+        others.sort()
+        groups[lab] = (root, tuple(others))
 
     # Re-hang: every link pivots on the root of the group of its parent edge.
     parent = {}
@@ -288,8 +289,8 @@ def _circuit(j, k, parent, plabel, depth, e) -> Circuit:
     ci = changes[0]
     c = up_j[ci] if ci <= nu else up_k[len(up_k) - 1 - (ci - nu)]
     # q_{j,c} and q_{k,c} as signed edge variables, walking away from the carrier c
-    path_j = tuple((child[i], 1 if i < nu else -1) for i in range(ci - 1, -1, -1))
-    path_k = tuple((child[i], -1 if i < nu else 1) for i in range(ci, len(child)))
+    path_j = tuple([(child[i], 1 if i < nu else -1) for i in range(ci - 1, -1, -1)])
+    path_k = tuple([(child[i], -1 if i < nu else 1) for i in range(ci, len(child))])
     return Circuit(j, k, c, path_j, path_k)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from functools import lru_cache
 
 from .exprs import ratio
 from .model import GRM, GRMError
@@ -157,21 +158,22 @@ class _Builder:
         return f"P{i}"
 
     def place(self, unit: Unit, p: int, ports: dict, axis_a: str | None) -> Placement:
+        portmap, private_links, private_axes = _plan(unit.name)
         m = {"p": p}
         for port, glob in ports.items():
-            m[unit.port(port)] = glob
-        for v in unit.private_links:
+            m[portmap.get(port, port)] = glob
+        for v in private_links:
             m[v] = self.new_link()
-        labels = {"B": self.axis(p + 1)}
+        labels = {"B": f"P{p + 1}"}
         if axis_a is not None:
             labels["A"] = axis_a
-        for lab in unit.private_axes:
+        for lab in private_axes:
             labels[lab] = self.new_axis()
+        edges = self.edges
         for a, b, lab in unit.thin:
-            self.edges.append((m[a], m[b], labels[lab]))
-        for j, k in unit.gears:
-            self.gears.append((m[j], m[k]))
-        return Placement(unit.name, p, tuple(sorted((k, v) for k, v in m.items())))
+            edges.append((m[a], m[b], labels[lab]))
+        self.gears += [(m[j], m[k]) for j, k in unit.gears]
+        return Placement(unit.name, p, tuple(sorted(m.items())))  # local names are distinct
 
     def chain(self, names, first_p: int, x: int | None, end: int) -> tuple[list[Placement], int, int]:
         """Units on links first_p.. starting from running link x (None: the IU makes the input).
@@ -185,7 +187,8 @@ class _Builder:
             p = first_p + i
             last_y = end if p + 1 == end else None
             if u.kind == "IU":
-                if u.port("x") == u.port("y"):
+                portmap = _plan(nm)[0]
+                if portmap.get("x", "x") == portmap.get("y", "y"):
                     y = last_y if last_y is not None else self.new_link()
                     ports = {"x": y}
                     inp = y
@@ -196,7 +199,7 @@ class _Builder:
                 out.append(self.place(u, 0, ports, None))
             else:
                 y = last_y if last_y is not None else self.new_link()
-                out.append(self.place(u, p, {"x": x, "y": y}, self.axis(p)))
+                out.append(self.place(u, p, {"x": x, "y": y}, f"P{p}"))
             x = y
         return out, inp, x
 
@@ -228,6 +231,13 @@ class _Builder:
                     dq.append(v)
         thin = tuple(sorted((parent[v], v, plabel[v]) for v in parent))
         return GRM(tuple(range(self.n + 1)), tuple(inputs), thin, tuple(self.gears))
+
+
+@lru_cache(maxsize=None)
+def _plan(unit_name: str):
+    """(port -> local link, private links, private axes) of a unit, once per process."""
+    u = get(unit_name)
+    return dict(u.ports), u.private_links, u.private_axes
 
 
 def compose(n: int, items) -> Composed:
