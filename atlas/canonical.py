@@ -307,11 +307,12 @@ def _roles(st: Structure) -> dict[int, int]:
     inputs = set(g.inputs)
     pindex = {v: i for i, v in enumerate(g.primary)}
     roles = {}
+    n = len(g.primary) - 1
     for v in st.links:
         i = pindex.get(v)
         if i == 0:
             roles[v] = ROLE_BASE
-        elif i == g.dof:
+        elif i == n:
             roles[v] = ROLE_EE_INPUT if v in inputs else ROLE_EE
         elif i is not None:
             roles[v] = ROLE_PRIMARY_INPUT if v in inputs else ROLE_PRIMARY
@@ -426,10 +427,8 @@ def canonicalize(st: Structure) -> Canonical:
     lab = pynauty.canon_label(graph)  # lab[i] = vertex placed at canonical position i
     cert = pynauty.certificate(graph)
     key = _key(sizes, cert)
-    rank = {}
-    for pos, vert in enumerate(lab):
-        if vert < len(links):
-            rank[links[vert]] = pos
+    nl = len(links)
+    rank = {links[vert]: pos for pos, vert in enumerate(lab) if vert < nl}
     g = st.grm
     n = g.dof
     new = {v: i for i, v in enumerate(g.primary)}
@@ -477,20 +476,19 @@ def canonicalize(st: Structure) -> Canonical:
             label_map[lab] = axis_name(len(label_map))
     thin_new = tuple((a, b, label_map[lab]) for a, b, lab in thin_new)
     # Gear orientation: secondary before primary, then by number (so the last gear of an MTL
-    # reads e_<primary>_<secondary>, as the paper writes it).
-    def okey(v):
-        return (v <= n, v)
-
+    # reads e_<primary>_<secondary>, as the paper writes it). okey: canonical links are 0..nl-1,
+    # so secondary links keep their number and primary ones come after all of them.
+    okey = [v + nl if v <= n else v for v in range(nl)]
     gears = []
     flipped = set()
     for c in st.circuits:
         a, b = new[c.j], new[c.k]
-        if okey(a) < okey(b):
+        if okey[a] < okey[b]:
             gears.append((a, b))
         else:
             gears.append((b, a))
             flipped.add((b, a))
-    gears.sort(key=lambda p: (okey(p[0]), okey(p[1])))
+    gears.sort(key=lambda p: (okey[p[0]], okey[p[1]]))
     order = sorted(range(n), key=lambda i: new[g.inputs[i]])
     inputs = tuple(new[g.inputs[i]] for i in order)
     cg = GRM(tuple(range(n + 1)), inputs, thin_new, tuple(gears), "")
