@@ -128,6 +128,8 @@ class FR:
 
     # -- renaming: name -> (new name, flipped); a flipped symbol s becomes 1/t
     def rename(self, mapping: dict) -> "FR":
+        if not self.f:  # a constant (or zero) names nothing; FRs are never changed in place
+            return self
         c = self.c
         f: dict = {}
 
@@ -149,7 +151,8 @@ class FR:
             r = _rename_poly_cached(poly, tuple(mapping.get(nm, (nm, False)) for nm in names))
             if e != 1:
                 r = r ** e
-            c = c * r.c
+            if r.c != 1:  # Fraction products are slow, and most renamed factors keep content 1
+                c = c * r.c
             for k, v in r.f.items():
                 put(k, v)
         out = FR.__new__(FR)
@@ -295,6 +298,7 @@ def _poly_text(poly: Poly) -> str:
     return "".join(out)
 
 
+@lru_cache(maxsize=65536)  # the same factors recur in every GRM's entries
 def _fac_text(poly: Poly, e: int) -> str:
     t = _poly_text(poly)
     if len(poly) > 1:
