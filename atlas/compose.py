@@ -240,38 +240,90 @@ def _plan(unit_name: str):
     return dict(u.ports), u.private_links, u.private_axes
 
 
-def compose(n: int, items) -> Composed:
+def _add_item(b: _Builder, idx: int, it: Item, placements: list, columns: list, inputs: list) -> None:
+    """Place item ``it`` (the idx-th of its composition) with builder b."""
+    if isinstance(it, Disjointed):
+        pl, inp, _ = b.chain(it.units, 0, None, it.end)
+        placements.append(tuple(pl))
+        columns.append(Column(inp, it.end, idx, "disjointed"))
+        inputs.append(inp)
+        return
+    m = it.m
+    if it.k_upper == m + 1 and it.k_lower == m + 1:
+        raise GRMError(f"jointed MTLs with {it.ju} on link {m}: yU and yL cannot both be primary link {m + 1}")
+    if m == 0:
+        xu, xl = b.new_link(), b.new_link()
+        pre_u, pre_l = [], []
+        in_u, in_l = xu, xl
+        axis_a = b.new_axis()
+    else:
+        pre_u, in_u, xu = b.chain(it.upper_pre, 0, None, m + 1 + 10**6)  # never ends inside
+        pre_l, in_l, xl = b.chain(it.lower_pre, 0, None, m + 1 + 10**6)
+        axis_a = b.axis(m)
+    ju = get(it.ju)
+    yu = m + 1 if it.k_upper == m + 1 else b.new_link()
+    yl = m + 1 if it.k_lower == m + 1 else b.new_link()
+    pj = b.place(ju, m, {"xU": xu, "xL": xl, "yU": yu, "yL": yl}, axis_a)
+    post_u, _, _ = b.chain(it.upper_post, m + 1, yu, it.k_upper)
+    post_l, _, _ = b.chain(it.lower_post, m + 1, yl, it.k_lower)
+    placements.append(tuple(pre_u + pre_l + [pj] + post_u + post_l))
+    columns.append(Column(in_u, it.k_upper, idx, "upper"))
+    columns.append(Column(in_l, it.k_lower, idx, "lower"))
+    inputs += [in_u, in_l]
+
+
+@dataclass(frozen=True)
+class _Template:
+    """An item placed first into an n-DOF builder. Placed after others it is the same but for
+    the links and axes it creates: the builder numbers them in sequence, so they are these plus
+    the number the items before it created (links above n, axes F<k>)."""
+
+    edges: tuple  # (a, b, label, k): k > 0 for the created axis F<k>, else 0
+    gears: tuple
+    placements: tuple
+    columns: tuple  # (input, end, role)
+    inputs: tuple
+    new_links: int
+    new_axes: int
+
+
+@lru_cache(maxsize=1 << 14)  # bounded: at 5-6 DOF there are 10^5 items
+def _template(n: int, it: Item) -> _Template:
     b = _Builder(n)
     placements, columns, inputs = [], [], []
+    _add_item(b, 0, it, placements, columns, inputs)
+    edges = tuple((a, c, lab, int(lab[1:]) if lab.startswith("F") else 0) for a, c, lab in b.edges[n:])
+    cols = tuple((c.input, c.end, c.role) for c in columns)
+    return _Template(edges, tuple(b.gears), placements[0], cols, tuple(inputs), b.next_link - (n + 1), b.next_axis)
+
+
+def compose(n: int, items) -> Composed:
+    """The GRM of a multiset of items, placed in order (each item from its cached template)."""
+    b = _Builder(n)
+    edges, gears = b.edges, b.gears
+    placements, columns, inputs = [], [], []
+    off = aoff = 0  # links and axes created by the items before
     for idx, it in enumerate(items):
-        if isinstance(it, Disjointed):
-            pl, inp, _ = b.chain(it.units, 0, None, it.end)
-            placements.append(tuple(pl))
-            columns.append(Column(inp, it.end, idx, "disjointed"))
-            inputs.append(inp)
-            continue
-        m = it.m
-        if it.k_upper == m + 1 and it.k_lower == m + 1:
-            raise GRMError(f"jointed MTLs with {it.ju} on link {m}: yU and yL cannot both be primary link {m + 1}")
-        if m == 0:
-            xu, xl = b.new_link(), b.new_link()
-            pre_u, pre_l = [], []
-            in_u, in_l = xu, xl
-            axis_a = b.new_axis()
+        t = _template(n, it)
+        if off == 0 and aoff == 0:
+            edges += [(a, c, lab) for a, c, lab, _k in t.edges]
+            gears += t.gears
+            placements.append(t.placements)
+            inputs += t.inputs
         else:
-            pre_u, in_u, xu = b.chain(it.upper_pre, 0, None, m + 1 + 10**6)  # never ends inside
-            pre_l, in_l, xl = b.chain(it.lower_pre, 0, None, m + 1 + 10**6)
-            axis_a = b.axis(m)
-        ju = get(it.ju)
-        yu = m + 1 if it.k_upper == m + 1 else b.new_link()
-        yl = m + 1 if it.k_lower == m + 1 else b.new_link()
-        pj = b.place(ju, m, {"xU": xu, "xL": xl, "yU": yu, "yL": yl}, axis_a)
-        post_u, _, _ = b.chain(it.upper_post, m + 1, yu, it.k_upper)
-        post_l, _, _ = b.chain(it.lower_post, m + 1, yl, it.k_lower)
-        placements.append(tuple(pre_u + pre_l + [pj] + post_u + post_l))
-        columns.append(Column(in_u, it.k_upper, idx, "upper"))
-        columns.append(Column(in_l, it.k_lower, idx, "lower"))
-        inputs += [in_u, in_l]
+            for a, c, lab, k in t.edges:
+                edges.append((a + off if a > n else a, c + off if c > n else c, f"F{k + aoff}" if k else lab))
+            gears += [(j + off if j > n else j, k + off if k > n else k) for j, k in t.gears]
+            placements.append(tuple(
+                Placement(pl.unit, pl.link, tuple([(loc, v + off if v > n else v) for loc, v in pl.links]))
+                for pl in t.placements
+            ))
+            inputs += [v + off if v > n else v for v in t.inputs]
+        for inp, end, role in t.columns:
+            columns.append(Column(inp + off if inp > n else inp, end, idx, role))
+        off += t.new_links
+        aoff += t.new_axes
+    b.next_link, b.next_axis = n + 1 + off, aoff
     grm = b.finish(inputs)
     return Composed(n, tuple(items), grm, tuple(placements), tuple(columns))
 

@@ -1,0 +1,89 @@
+"""The per-candidate fast paths (issue 12) against their slow, independent counterparts, on every
+candidate of small atlases: compose from cached item templates against placing every unit with
+the builder, in any order of the items; Tsai modulo p (sparse elimination) and unit-by-unit
+modulo p (positional gear values) against exact rational arithmetic; the nauty graph built in one
+go against pynauty's own constructor."""
+import random
+
+import pynauty
+import pytest
+
+from atlas import compose as C
+from atlas import enumerate as E
+from atlas.canonical import _encode, analyse
+from atlas.exprs import ratio_name, sample_value
+from atlas.kinematics import PRIME, sample_mod, to_mod, tsai_mod, tsai_mod_rows, tsai_numeric
+from atlas.model import GRM
+from atlas.unitwise import unitwise_mod, unitwise_mod_rows, unitwise_numeric
+
+
+def _candidates(n, links):
+    budget = links - (n + 1)
+    items = E._items(n, budget, "published", "any")
+    for idx in E.Generator(n, items, budget).subtree():
+        yield [items[i].item for i in idx]
+
+
+def _builder_compose(n, items):
+    b = C._Builder(n)
+    placements, columns, inputs = [], [], []
+    for idx, it in enumerate(items):
+        C._add_item(b, idx, it, placements, columns, inputs)
+    return C.Composed(n, tuple(items), b.finish(inputs), tuple(placements), tuple(columns))
+
+
+@pytest.mark.parametrize("n,links", [(2, 9), (3, 11), (4, 13)])
+def test_template_compose_equals_builder_in_any_order(n, links):
+    rnd = random.Random(n * 100 + links)
+    seen = 0
+    for items in _candidates(n, links):
+        rnd.shuffle(items)  # the direct drive (and every other item) also placed after others
+        assert C.compose(n, items) == _builder_compose(n, items)
+        seen += 1
+    assert seen > 100
+
+
+def _mod_matrix(M):
+    return [[to_mod(x) for x in row] for row in M]
+
+
+@pytest.mark.parametrize("n,links", [(2, 9), (3, 10)])
+def test_modular_checks_equal_exact_rationals(n, links):
+    seen = 0
+    for items in _candidates(n, links):
+        comp = C.compose(n, items)
+        st = analyse(comp.grm)
+        names = [ratio_name(j, k) for j, k in comp.grm.gear_pairs]
+        exact = {nm: sample_value(nm, 2) for nm in names}
+        A = tsai_numeric(st, exact)
+        assert A is not None
+        vals = [sample_mod(nm, 2) for nm in names]
+        assert vals == [to_mod(exact[nm]) for nm in names]
+        want = _mod_matrix(A)
+        assert tsai_mod_rows(st, vals) == want
+        assert tsai_mod(st, dict(zip(names, vals))) == want
+        assert unitwise_mod_rows(comp, vals) == want
+        assert unitwise_mod(comp, dict(zip(names, vals))) == want
+        assert _mod_matrix(unitwise_numeric(comp, exact)) == want
+        assert all(0 <= x < PRIME for row in want for x in row)
+        seen += 1
+    assert seen > 50
+
+
+def test_singular_system_is_refused_modulo_p():
+    # the only gear pair meshes the base with primary link 2: input link 3 is free to turn
+    g = GRM.from_json({"primary": [0, 1, 2], "inputs": [1, 3], "turning_pairs": [[0, 1, "a"], [1, 2, "b"], [0, 3, "c"]],
+                       "gear_pairs": [[0, 2]]})
+    st = analyse(g)
+    names = [ratio_name(j, k) for j, k in g.gear_pairs]
+    assert tsai_numeric(st, {nm: sample_value(nm, 1) for nm in names}) is None
+    assert tsai_mod_rows(st, [sample_mod(nm, 1) for nm in names]) is None
+
+
+def test_nauty_graph_built_in_one_go_equals_pynauty_constructor():
+    for items in _candidates(3, 10):
+        st = analyse(C.compose(3, items).grm)
+        fast, _, _, _ = _encode(st)
+        slow = pynauty.Graph(fast.number_of_vertices, adjacency_dict=fast.adjacency_dict, vertex_coloring=fast.vertex_coloring)
+        assert pynauty.certificate(fast) == pynauty.certificate(slow)
+        assert pynauty.canon_label(fast) == pynauty.canon_label(slow)
