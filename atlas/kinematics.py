@@ -217,74 +217,72 @@ def solve_mod(parent, circuits, driven: Sequence, values: dict) -> dict | None:
 def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
     """solve_mod with the ratio residue of each circuit given in circuit order.
 
-    Elimination on sparse rows (dicts): a circuit equation names only the links of its path
-    (those of one item of a composition), so a dense row of every unknown costs more than the
-    elimination itself."""
+    Elimination on sparse rows: a circuit equation names only the links of its path (those of one
+    item of a composition), so dense rows of every unknown would cost more than the elimination.
+    Rows are bucketed by their first unknown (the columns in link order); a column's pivot is the
+    first row of its bucket and only the other rows of that bucket need eliminating: the circuits
+    of an MTL form a chain, so the system is nearly triangular and little is eliminated."""
     dset = set(driven)
     unknown = [v for v in parent if v not in dset]
     nu = len(unknown)
     if len(circuits) != nu:
         return None
-    # one column per unknown, then one per driven link (the right-hand side, negated)
     try:
         order = sorted(unknown)  # GRM links are ints: the same order as _sortkey's
     except TypeError:
         order = sorted(unknown, key=_sortkey)
     col = {v: i for i, v in enumerate(order)}
-    rhs = {v: ~i for i, v in enumerate(driven)}  # negative keys: -1, -2, ...
-    col.update(rhs)
+    dcol = {v: t for t, v in enumerate(driven)}
+    nd = len(driven)
     P = PRIME
-    aug = []
+    buckets: list[list] = [[] for _ in range(nu)]
     for c, e in zip(circuits, row_values):
-        # q_{j,c} - e q_{k,c} = 0 in the edge variables of the two paths
-        row: dict = {}
+        # q_{j,c} - e q_{k,c} = 0 in the edge variables of the two paths: M t_unknown = -N t_driven
+        coef: dict = {}
         for v, s in c.path_j:
-            i = col[v]
-            row[i] = row.get(i, 0) + s
+            coef[v] = coef.get(v, 0) + s
         for v, s in c.path_k:
-            i = col[v]
-            row[i] = row.get(i, 0) - s * e
-        out = {}
-        for i, x in row.items():
-            x = (x if i >= 0 else -x) % P
-            if x:
-                out[i] = x
-        aug.append(out)
-    # Forward elimination, then back substitution: the circuits of an MTL form a chain, so in link
-    # order the system is nearly triangular and little is eliminated (Gauss-Jordan would clear
-    # every pivot column above the diagonal too).
-    invs = []
+            coef[v] = coef.get(v, 0) - s * e
+        row: dict = {}
+        rhs = [0] * nd
+        for v, x in coef.items():
+            i = col.get(v)
+            if i is None:
+                rhs[dcol[v]] = -x % P
+            else:
+                x %= P
+                if x:
+                    row[i] = x
+        if not row:
+            return None  # an equation among the driven rotations alone
+        buckets[min(row)].append((row, rhs))
+    pivots: list = [None] * nu
     for c in range(nu):
-        piv = next((r for r in range(c, nu) if c in aug[r]), None)
-        if piv is None:
+        bucket = buckets[c]
+        if not bucket:
             return None
-        rowc = aug[piv]
-        aug[piv] = aug[c]
-        aug[c] = rowc
+        rowc, rhsc = bucket[0]
         x = rowc[c]
         inv = 1 if x == 1 else P - 1 if x == P - 1 else pow(x, -1, P)
-        invs.append(inv)
-        for r in range(c + 1, nu):
-            ar = aug[r]
-            f = ar.get(c)
-            if f:
-                f = f * inv % P
-                for i, y in rowc.items():
-                    x = (ar.get(i, 0) - f * y) % P
-                    if x:
-                        ar[i] = x
-                    else:
-                        del ar[i]
-    nd = len(driven)
+        pivots[c] = (rowc, rhsc, inv)
+        for ar, rr in bucket[1:]:
+            f = ar[c] * inv % P
+            for i, y in rowc.items():
+                x = (ar.get(i, 0) - f * y) % P
+                if x:
+                    ar[i] = x
+                else:
+                    del ar[i]
+            if not ar:
+                return None
+            rr[:] = [(a - f * b) % P for a, b in zip(rr, rhsc)]
+            buckets[min(ar)].append((ar, rr))
     sol: list = [None] * nu
     for c in range(nu - 1, -1, -1):
-        acc = [0] * nd
-        for i, y in aug[c].items():
-            if i < 0:
-                acc[~i] += y
-            elif i > c:
+        rowc, acc, inv = pivots[c]
+        for i, y in rowc.items():
+            if i > c:
                 acc = [a - y * b for a, b in zip(acc, sol[i])]
-        inv = invs[c]
         sol[c] = [a * inv % P for a in acc]
     out = {v: [int(v == d) for d in driven] for v in driven}
     for v in unknown:
