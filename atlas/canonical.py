@@ -154,17 +154,14 @@ def build_tree(base, links, turning_pairs):
         by_label.setdefault(lab, set()).update((v, tparent[v]))
     groups = {}
     for lab, members in by_label.items():
-        root = min(members, key=lambda v: (depth[v], v))
+        # the root: the member nearest the base (unique when the group is contiguous: a second
+        # member as near has its parent edge outside the group, which the check below refuses)
+        root = min(members, key=depth.__getitem__)
+        others = sorted(v for v in members if v != root)
         # connected iff every non-root member's tree parent edge carries the label
-        others = []
-        for v in members:
-            if v != root:
-                if tlabel.get(v) != lab:
-                    raise GRMError(
-                        f"axis '{lab}' is not contiguous: link {v} is on it but not joined to link {root} through it"
-                    )
-                others.append(v)
-        others.sort()
+        for v in others:
+            if tlabel.get(v) != lab:
+                _not_contiguous(lab, members, depth, tlabel)
         groups[lab] = (root, tuple(others))
 
     # Re-hang: every link pivots on the root of the group of its parent edge.
@@ -179,6 +176,14 @@ def build_tree(base, links, turning_pairs):
         cdepth[v] = cdepth[parent[v]] + 1
 
     return parent, plabel, cdepth, groups
+
+
+def _not_contiguous(lab, members, depth, tlabel):
+    root = min(members, key=lambda v: (depth[v], v))
+    for v in members:
+        if v != root and tlabel.get(v) != lab:
+            raise GRMError(f"axis '{lab}' is not contiguous: link {v} is on it but not joined to link {root} through it")
+    raise AssertionError("a non-contiguous axis without an offending link")  # pragma: no cover
 
 
 def _bfs(base, adj):

@@ -246,6 +246,18 @@ def _compiled_mod_positional(unit_name: str):
     return len(u.gears), tuple(_compile_mod(sympy.sympify(g), index) for g in u.gain_entries())
 
 
+@lru_cache(maxsize=None)
+def _gear_count(unit_name: str) -> int:
+    return len(get(unit_name).gears)
+
+
+@lru_cache(maxsize=1 << 16)  # a unit at the same links recurs in many candidates
+def _gains_mod(unit_name: str, env: tuple) -> list[int]:
+    """The unit's gain entries modulo PRIME at its ratio residues ``env`` (in gear-pair order);
+    shared: callers must not change it."""
+    return [f(env) for f in _compiled_mod_positional(unit_name)[1]]
+
+
 def unitwise_mod_rows(comp: Composed, gear_values) -> list[list[int]]:
     """unitwise_mod with the residue of each gear pair of comp.grm given in gear-pair order.
 
@@ -257,10 +269,9 @@ def unitwise_mod_rows(comp: Composed, gear_values) -> list[list[int]]:
     for pls in comp.placements:
         g = []
         for pl in pls:
-            k, funcs = _compiled_mod_positional(pl.unit)
-            env = gear_values[pos : pos + k]
+            k = _gear_count(pl.unit)
+            g.append(_gains_mod(pl.unit, tuple(gear_values[pos : pos + k])))
             pos += k
-            g.append([f(env) for f in funcs])
         item_gains.append(g)
     cols = _columns_of_gains(comp, item_gains, 1, 0)
     n = comp.dof
