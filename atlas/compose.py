@@ -7,7 +7,6 @@ groups are then hung as stars on their member nearest the base (the canonical fo
 """
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -207,16 +206,24 @@ class _Builder:
         # Union of coaxial groups, hung as stars on the member nearest the base.
         groups: dict[str, set[int]] = {}
         for a, b, lab in self.edges:
-            groups.setdefault(lab, set()).update((a, b))
+            g = groups.get(lab)
+            if g is None:
+                groups[lab] = {a, b}
+            else:
+                g.add(a)
+                g.add(b)
         member_of: dict[int, list[str]] = {}
         for lab in sorted(groups):
             for v in groups[lab]:
-                member_of.setdefault(v, []).append(lab)
-        parent, plabel = {}, {}
+                m = member_of.get(v)
+                if m is None:
+                    member_of[v] = [lab]
+                else:
+                    m.append(lab)
+        thin = []  # (pivot, link, axis)
         seen_links, seen_groups = {0}, set()
-        dq = deque([0])
-        while dq:
-            u = dq.popleft()
+        queue = [0]
+        for u in queue:  # breadth first: the queue grows while it is walked
             for lab in member_of.get(u, ()):
                 if lab in seen_groups:
                     continue
@@ -227,10 +234,10 @@ class _Builder:
                     if v in seen_links:
                         raise GRMError(f"composition closes a loop of turning pairs at link {v}")
                     seen_links.add(v)
-                    parent[v], plabel[v] = u, lab
-                    dq.append(v)
-        thin = tuple(sorted((parent[v], v, plabel[v]) for v in parent))
-        return GRM(tuple(range(self.n + 1)), tuple(inputs), thin, tuple(self.gears))
+                    thin.append((u, v, lab))
+                    queue.append(v)
+        thin.sort()
+        return GRM(tuple(range(self.n + 1)), tuple(inputs), tuple(thin), tuple(self.gears))
 
 
 @lru_cache(maxsize=None)
