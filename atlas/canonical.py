@@ -294,8 +294,13 @@ def _circuit(j, k, parent, plabel, depth, e) -> Circuit:
     ci = changes[0]
     c = up_j[ci] if ci <= nu else up_k[len(up_k) - 1 - (ci - nu)]
     # q_{j,c} and q_{k,c} as signed edge variables, walking away from the carrier c
-    path_j = tuple([(child[i], 1 if i < nu else -1) for i in range(ci - 1, -1, -1)])
-    path_k = tuple([(child[i], -1 if i < nu else 1) for i in range(ci, len(child))])
+    # from c to j: +1 on an up edge (its child nearer j), -1 on a down edge; from c to k the reverse
+    if ci <= nu:
+        path_j = tuple([(v, 1) for v in reversed(child[:ci])])
+        path_k = tuple([(v, -1) for v in child[ci:nu]] + [(v, 1) for v in child[nu:]])
+    else:
+        path_j = tuple([(v, -1) for v in reversed(child[nu:ci])] + [(v, 1) for v in reversed(child[:nu])])
+        path_k = tuple([(v, 1) for v in child[ci:]])
     return Circuit(j, k, c, path_j, path_k)
 
 
