@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 from collections import deque
 from dataclasses import dataclass
+from functools import lru_cache
 
 import pynauty
 
@@ -315,19 +316,15 @@ N_CLASSES = 10
 def _roles(st: Structure) -> dict[int, int]:
     g = st.grm
     inputs = set(g.inputs)
-    pindex = {v: i for i, v in enumerate(g.primary)}
-    roles = {}
-    n = len(g.primary) - 1
-    for v in st.links:
-        i = pindex.get(v)
-        if i == 0:
-            roles[v] = ROLE_BASE
-        elif i == n:
-            roles[v] = ROLE_EE_INPUT if v in inputs else ROLE_EE
-        elif i is not None:
-            roles[v] = ROLE_PRIMARY_INPUT if v in inputs else ROLE_PRIMARY
-        else:
-            roles[v] = ROLE_SEC_INPUT if v in inputs else ROLE_SEC
+    roles = dict.fromkeys(st.links, ROLE_SEC)  # in link order
+    for v in inputs:
+        if v in roles:
+            roles[v] = ROLE_SEC_INPUT
+    prim = g.primary
+    for v in prim[1:-1]:
+        roles[v] = ROLE_PRIMARY_INPUT if v in inputs else ROLE_PRIMARY
+    roles[prim[-1]] = ROLE_EE_INPUT if prim[-1] in inputs else ROLE_EE
+    roles[prim[0]] = ROLE_BASE
     return roles
 
 
@@ -366,7 +363,7 @@ def _encode(st: Structure):
     colours = [[] for _ in range(N_CLASSES)]
     for v in links:
         colours[roles[v]].append(idx[v])
-    adj: dict[int, list[int]] = {i: [] for i in range(nl)}
+    adj: dict[int, list[int]] = {}  # undirected: the edges listed from their non-link end only
     off = nl
     for t, v in enumerate(thin):
         adj[off + t] = [idx[v], idx[parent[v]]]
@@ -420,6 +417,7 @@ def _key(sizes, cert: bytes) -> str:
     return h.hexdigest()[:24]
 
 
+@lru_cache(maxsize=1024)
 def axis_name(i: int) -> str:
     """a, b, ..., z, aa, ab, ... (primary axes first)."""
     s = ""
