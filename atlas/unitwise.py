@@ -237,13 +237,13 @@ def _compile_mod(expr, index=None):
 
 @lru_cache(maxsize=None)
 def _compiled_mod_positional(unit_name: str):
-    """(number of gear pairs, gain functions of the tuple of the unit's ratio residues in the
-    order of its gear pairs)."""
+    """The unit's gain entries as functions of the tuple of its ratio residues, in the order of
+    its gear pairs."""
     from .exprs import ratio_name
 
     u = get(unit_name)
     index = {ratio_name(j, k): i for i, (j, k) in enumerate(u.gears)}
-    return len(u.gears), tuple(_compile_mod(sympy.sympify(g), index) for g in u.gain_entries())
+    return tuple(_compile_mod(sympy.sympify(g), index) for g in u.gain_entries())
 
 
 @lru_cache(maxsize=None)
@@ -255,7 +255,7 @@ def _gear_count(unit_name: str) -> int:
 def _gains_mod(unit_name: str, env: tuple) -> list[int]:
     """The unit's gain entries modulo PRIME at its ratio residues ``env`` (in gear-pair order);
     shared: callers must not change it."""
-    return [f(env) for f in _compiled_mod_positional(unit_name)[1]]
+    return [f(env) for f in _compiled_mod_positional(unit_name)]
 
 
 def unitwise_mod_rows(comp: Composed, gear_values) -> list[list[int]]:
