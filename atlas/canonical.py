@@ -64,24 +64,26 @@ def _fmt_edge(e) -> str:
 def analyse(grm: GRM) -> Structure:
     """Check every structural rule of docs/THEORY.md section 1; return the canonical form."""
     base = grm.base
-    links = set()
-    for a, b, _ in grm.turning_pairs:
-        links.update((a, b))
+    links = {a for a, _, _ in grm.turning_pairs}
+    links.update([b for _, b, _ in grm.turning_pairs])
     links.add(base)
     if len(links) > MAX_LINKS:
         raise GRMError(f"{len(links)} links: more than the {MAX_LINKS} this tool analyses")
     if len(grm.gear_pairs) > MAX_LINKS:
         raise GRMError(f"{len(grm.gear_pairs)} gear pairs: more than the {MAX_LINKS} this tool analyses")
 
-    # Every link named anywhere must be joined by a turning pair.
-    for where, seq in (("primary", grm.primary), ("inputs", grm.inputs)):
-        for v in seq:
-            if v not in links:
-                raise GRMError(f"{where} names link {v}, which no turning pair joins")
-    for i, (j, k) in enumerate(grm.gear_pairs):
-        for v in (j, k):
-            if v not in links:
-                raise GRMError(f"gear pair {_fmt_edge((j, k))} names link {v}, which no turning pair joins")
+    # Every link named anywhere must be joined by a turning pair (the set test first: the loops
+    # only find the one to name).
+    if not (links.issuperset(grm.primary) and links.issuperset(grm.inputs)):
+        for where, seq in (("primary", grm.primary), ("inputs", grm.inputs)):
+            for v in seq:
+                if v not in links:
+                    raise GRMError(f"{where} names link {v}, which no turning pair joins")
+    if not links.issuperset([v for pair in grm.gear_pairs for v in pair]):
+        for j, k in grm.gear_pairs:
+            for v in (j, k):
+                if v not in links:
+                    raise GRMError(f"gear pair {_fmt_edge((j, k))} names link {v}, which no turning pair joins")
 
     if len(set(grm.primary)) != len(grm.primary):
         dup = next(v for v in grm.primary if grm.primary.count(v) > 1)
