@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 from collections import deque
 from dataclasses import dataclass
+from functools import lru_cache
 
 import pynauty
 
@@ -63,24 +64,26 @@ def _fmt_edge(e) -> str:
 def analyse(grm: GRM) -> Structure:
     """Check every structural rule of docs/THEORY.md section 1; return the canonical form."""
     base = grm.base
-    links = set()
-    for a, b, _ in grm.turning_pairs:
-        links.update((a, b))
+    links = {a for a, _, _ in grm.turning_pairs}
+    links.update([b for _, b, _ in grm.turning_pairs])
     links.add(base)
     if len(links) > MAX_LINKS:
         raise GRMError(f"{len(links)} links: more than the {MAX_LINKS} this tool analyses")
     if len(grm.gear_pairs) > MAX_LINKS:
         raise GRMError(f"{len(grm.gear_pairs)} gear pairs: more than the {MAX_LINKS} this tool analyses")
 
-    # Every link named anywhere must be joined by a turning pair.
-    for where, seq in (("primary", grm.primary), ("inputs", grm.inputs)):
-        for v in seq:
-            if v not in links:
-                raise GRMError(f"{where} names link {v}, which no turning pair joins")
-    for i, (j, k) in enumerate(grm.gear_pairs):
-        for v in (j, k):
-            if v not in links:
-                raise GRMError(f"gear pair {_fmt_edge((j, k))} names link {v}, which no turning pair joins")
+    # Every link named anywhere must be joined by a turning pair (the set test first: the loops
+    # only find the one to name).
+    if not (links.issuperset(grm.primary) and links.issuperset(grm.inputs)):
+        for where, seq in (("primary", grm.primary), ("inputs", grm.inputs)):
+            for v in seq:
+                if v not in links:
+                    raise GRMError(f"{where} names link {v}, which no turning pair joins")
+    if not links.issuperset([v for pair in grm.gear_pairs for v in pair]):
+        for j, k in grm.gear_pairs:
+            for v in (j, k):
+                if v not in links:
+                    raise GRMError(f"gear pair {_fmt_edge((j, k))} names link {v}, which no turning pair joins")
 
     if len(set(grm.primary)) != len(grm.primary):
         dup = next(v for v in grm.primary if grm.primary.count(v) > 1)
@@ -122,14 +125,13 @@ def analyse(grm: GRM) -> Structure:
     seen_pairs = set()
     circuits = []
     for j, k in grm.gear_pairs:
-        e = _fmt_edge((j, k))
         if j == k:
-            raise GRMError(f"gear pair {e} meshes link {j} with itself")
-        pair = frozenset((j, k))
+            raise GRMError(f"gear pair {_fmt_edge((j, k))} meshes link {j} with itself")
+        pair = (j, k) if j < k else (k, j)
         if pair in seen_pairs:
-            raise GRMError(f"gear pair {e} is repeated")
+            raise GRMError(f"gear pair {_fmt_edge((j, k))} is repeated")
         seen_pairs.add(pair)
-        circuits.append(_circuit(j, k, parent, plabel, cdepth, e))
+        circuits.append(_circuit(j, k, parent, plabel, cdepth, None))
 
     return Structure(grm, parent, plabel, cdepth, groups, tuple(circuits))
 
@@ -139,6 +141,76 @@ def build_tree(base, links, turning_pairs):
 
     Returns (parent, axis of the edge to the parent, depth, groups) of the canonical form.
     """
+    adj: dict[int, list[tuple[int, str]]] = {v: [] for v in links}
+    for a, b, lab in turning_pairs:
+        adj[a].append((b, lab))
+        adj[b].append((a, lab))
+    depth, tparent, tlabel = _bfs(base, adj)
+    # n - 1 edges reaching all n links are a spanning tree: no self-loop, cycle or second part
+    # (composed GRMs, the bulk of the work); otherwise find the first offending pair for the message
+    if len(turning_pairs) != len(links) - 1 or len(depth) != len(links):
+        _tree_errors(base, links, turning_pairs, depth)
+
+    # Each axis label must be one connected group of turning pairs.
+    by_label: dict[str, set[int]] = {}
+    for v, lab in tlabel.items():
+        by_label.setdefault(lab, set()).update((v, tparent[v]))
+    groups = {}
+    for lab, members in by_label.items():
+        # the root: the member nearest the base (unique when the group is contiguous: a second
+        # member as near has its parent edge outside the group, which the check below refuses)
+        root = min(members, key=depth.__getitem__)
+        others = sorted(v for v in members if v != root)
+        # connected iff every non-root member's tree parent edge carries the label
+        for v in others:
+            if tlabel.get(v) != lab:
+                _not_contiguous(lab, members, depth, tlabel)
+        groups[lab] = (root, tuple(others))
+
+    # Re-hang: every link pivots on the root of the group of its parent edge.
+    parent = {}
+    for lab, (root, members) in groups.items():
+        for v in members:
+            parent[v] = root
+    plabel = dict(tlabel)
+    cdepth = {base: 0}
+    order = sorted(parent, key=lambda v: depth[v])
+    for v in order:
+        cdepth[v] = cdepth[parent[v]] + 1
+
+    return parent, plabel, cdepth, groups
+
+
+def _not_contiguous(lab, members, depth, tlabel):
+    root = min(members, key=lambda v: (depth[v], v))
+    for v in members:
+        if v != root and tlabel.get(v) != lab:
+            raise GRMError(f"axis '{lab}' is not contiguous: link {v} is on it but not joined to link {root} through it")
+    raise AssertionError("a non-contiguous axis without an offending link")  # pragma: no cover
+
+
+def _bfs(base, adj):
+    """Depth, parent and axis of the parent edge of every link reached from the base, breadth first
+    (neighbours by link, then axis)."""
+    depth = {base: 0}
+    tparent: dict[int, int] = {}
+    tlabel: dict[int, str] = {}
+    dq = deque([base])
+    while dq:
+        u = dq.popleft()
+        du = depth[u] + 1
+        for w, lab in sorted(adj[u]):
+            if w not in depth:
+                depth[w] = du
+                tparent[w] = u
+                tlabel[w] = lab
+                dq.append(w)
+    return depth, tparent, tlabel
+
+
+def _tree_errors(base, links, turning_pairs, depth):
+    """Raise GRMError for the first turning pair (in the given order) that joins a link to itself
+    or closes a cycle, else for the lowest link the base does not reach."""
     adj: dict[int, list[tuple[int, str]]] = {v: [] for v in links}
     uf = {v: v for v in links}
 
@@ -161,54 +233,10 @@ def build_tree(base, links, turning_pairs):
         uf[ra] = rb
         adj[a].append((b, lab))
         adj[b].append((a, lab))
-
-    # Root the tree at the base.
-    depth = {base: 0}
-    tparent: dict[int, int] = {}
-    tlabel: dict[int, str] = {}
-    dq = deque([base])
-    while dq:
-        u = dq.popleft()
-        for w, lab in sorted(adj[u], key=lambda t: (t[0], t[1])):
-            if w not in depth:
-                depth[w] = depth[u] + 1
-                tparent[w] = u
-                tlabel[w] = lab
-                dq.append(w)
     missing = sorted(links - set(depth))
     if missing:
         raise GRMError(f"link {missing[0]} is not connected to the base {base} by turning pairs")
-
-    # Each axis label must be one connected group of turning pairs.
-    by_label: dict[str, set[int]] = {}
-    for v, lab in tlabel.items():
-        by_label.setdefault(lab, set()).update((v, tparent[v]))
-    groups = {}
-    for lab, members in by_label.items():
-        root = min(members, key=lambda v: (depth[v], v))
-        # connected iff every non-root member's tree parent edge carries the label
-        for v in members:
-            if v != root and tlabel.get(v) != lab:
-                raise GRMError(
-                    f"axis '{lab}' is not contiguous: link {v} is on it but not joined to link {root} through it"
-                )
-        roots = [v for v in members if v == root or tlabel.get(v) != lab]
-        if len(roots) != 1:  # pragma: no cover - implied by the check above
-            raise GRMError(f"axis '{lab}' is not contiguous")
-        groups[lab] = (root, tuple(sorted(v for v in members if v != root)))
-
-    # Re-hang: every link pivots on the root of the group of its parent edge.
-    parent = {}
-    for lab, (root, members) in groups.items():
-        for v in members:
-            parent[v] = root
-    plabel = dict(tlabel)
-    cdepth = {base: 0}
-    order = sorted(parent, key=lambda v: depth[v])
-    for v in order:
-        cdepth[v] = cdepth[parent[v]] + 1
-
-    return parent, plabel, cdepth, groups
+    raise AssertionError("not a spanning tree, yet no offending turning pair")  # pragma: no cover
 
 
 def _tree_path(adj, a, b):
@@ -231,49 +259,51 @@ def _tree_path(adj, a, b):
 
 
 def _circuit(j, k, parent, plabel, depth, e) -> Circuit:
-    # Thin path j .. lca .. k as a list of (vertex, next-vertex, label).
+    """``e``: how the gear pair is named in a message (None: ``[j, k]``)."""
+    # Thin path j .. lca .. k: up from j to the lowest common ancestor, then down to k.
     up_j, up_k = [j], [k]
     a, b = j, k
-    while depth[a] > depth[b]:
+    da, db = depth[a], depth[b]
+    while da > db:
         a = parent[a]
         up_j.append(a)
-    while depth[b] > depth[a]:
+        da -= 1
+    while db > da:
         b = parent[b]
         up_k.append(b)
+        db -= 1
     while a != b:
         a, b = parent[a], parent[b]
         up_j.append(a)
         up_k.append(b)
-    verts = up_j + up_k[-2::-1]  # j ... lca ... k
-    labels = []
-    for x, y in zip(verts, verts[1:]):
-        labels.append(plabel[x] if parent.get(x) == y else plabel[y])
+    # edge i joins verts[i] and verts[i + 1]; its variable is the link on its child side: the
+    # first nu edges go up (child verts[i]), the others down (child verts[i + 1])
+    nu = len(up_j) - 1
+    child = up_j[:-1] + up_k[-2::-1]
+    labels = [plabel[v] for v in child]
     changes = [i for i in range(1, len(labels)) if labels[i] != labels[i - 1]]
-    if not changes:
-        raise GRMError(
-            f"gear pair {e} has no transfer vertex: links {j} and {k} are coaxial (axis '{labels[0]}') and cannot mesh"
-        )
-    if len(changes) > 1:
+    if len(changes) != 1:
+        e = _fmt_edge((j, k)) if e is None else e
+        if not changes:
+            raise GRMError(
+                f"gear pair {e} has no transfer vertex: links {j} and {k} are coaxial (axis '{labels[0]}') and cannot mesh"
+            )
+        verts = up_j + up_k[-2::-1]
         raise GRMError(
             f"gear pair {e} has {len(changes) + 1} axes on its circuit (path "
             + "-".join(map(str, verts))
             + "); it needs exactly one transfer vertex"
         )
     ci = changes[0]
-    c = verts[ci]
-
-    def signed(seg):
-        # q_{end,start} along seg (start = carrier side) as signed edge variables
-        out = []
-        for x, y in zip(seg, seg[1:]):
-            if parent.get(y) == x:
-                out.append((y, 1))
-            else:
-                out.append((x, -1))
-        return tuple(out)
-
-    path_j = signed(verts[ci::-1])  # from c back to j
-    path_k = signed(verts[ci:])  # from c to k
+    c = up_j[ci] if ci <= nu else up_k[len(up_k) - 1 - (ci - nu)]
+    # q_{j,c} and q_{k,c} as signed edge variables, walking away from the carrier c
+    # from c to j: +1 on an up edge (its child nearer j), -1 on a down edge; from c to k the reverse
+    if ci <= nu:
+        path_j = tuple([(v, 1) for v in reversed(child[:ci])])
+        path_k = tuple([(v, -1) for v in child[ci:nu]] + [(v, 1) for v in child[nu:]])
+    else:
+        path_j = tuple([(v, -1) for v in reversed(child[nu:ci])] + [(v, 1) for v in reversed(child[:nu])])
+        path_k = tuple([(v, 1) for v in child[ci:]])
     return Circuit(j, k, c, path_j, path_k)
 
 
@@ -288,18 +318,15 @@ N_CLASSES = 10
 def _roles(st: Structure) -> dict[int, int]:
     g = st.grm
     inputs = set(g.inputs)
-    pindex = {v: i for i, v in enumerate(g.primary)}
-    roles = {}
-    for v in st.links:
-        i = pindex.get(v)
-        if i == 0:
-            roles[v] = ROLE_BASE
-        elif i == g.dof:
-            roles[v] = ROLE_EE_INPUT if v in inputs else ROLE_EE
-        elif i is not None:
-            roles[v] = ROLE_PRIMARY_INPUT if v in inputs else ROLE_PRIMARY
-        else:
-            roles[v] = ROLE_SEC_INPUT if v in inputs else ROLE_SEC
+    roles = dict.fromkeys(st.links, ROLE_SEC)  # in link order
+    for v in inputs:
+        if v in roles:
+            roles[v] = ROLE_SEC_INPUT
+    prim = g.primary
+    for v in prim[1:-1]:
+        roles[v] = ROLE_PRIMARY_INPUT if v in inputs else ROLE_PRIMARY
+    roles[prim[-1]] = ROLE_EE_INPUT if prim[-1] in inputs else ROLE_EE
+    roles[prim[0]] = ROLE_BASE
     return roles
 
 
@@ -313,36 +340,51 @@ class Canonical:
     column_order: tuple[int, ...]  # canonical column c comes from original column column_order[c]
 
 
+class _Graph(pynauty.Graph):
+    """A pynauty.Graph built in one go: pynauty's constructor checks every vertex number and
+    copies every list, which costs more than nauty itself on these small graphs, and the
+    encoding is valid by construction (vertices 0..nv-1, a partition of all of them)."""
+
+    def __init__(self, nv: int, adjacency: dict, partition: list):
+        self.number_of_vertices = nv
+        self.directed = False
+        self._adjacency_dict = adjacency
+        self._vertex_coloring = partition if len(partition) > 1 else []
+
+
 def _encode(st: Structure):
     roles = _roles(st)
     links = st.links
+    nl = len(links)
     idx = {v: i for i, v in enumerate(links)}
-    thin = sorted(st.parent)  # one thin edge per non-base link (child)
+    parent = st.parent
+    thin = sorted(parent)  # one thin edge per non-base link (child)
     axes = sorted(st.groups)
-    nv = len(links) + len(thin) + len(st.circuits) + len(axes)
-    adj: dict[int, list[int]] = {i: [] for i in range(nv)}
+    nt, nc = len(thin), len(st.circuits)
+    nv = nl + nt + nc + len(axes)
     colours = [[] for _ in range(N_CLASSES)]
     for v in links:
         colours[roles[v]].append(idx[v])
-    off = len(links)
+    adj: dict[int, list[int]] = {}  # undirected: the edges listed from their non-link end only
+    off = nl
     for t, v in enumerate(thin):
-        tv = off + t
-        colours[CLASS_THIN].append(tv)
-        adj[tv] += [idx[v], idx[st.parent[v]]]
-    off += len(thin)
+        adj[off + t] = [idx[v], idx[parent[v]]]
+    colours[CLASS_THIN] = list(range(off, off + nt))
+    off += nt
     for t, c in enumerate(st.circuits):
-        gv = off + t
-        colours[CLASS_GEAR].append(gv)
-        adj[gv] += [idx[c.j], idx[c.k]]
-    off += len(st.circuits)
+        adj[off + t] = [idx[c.j], idx[c.k]]
+    colours[CLASS_GEAR] = list(range(off, off + nc))
+    off += nc
     axis_v = {a: off + t for t, a in enumerate(axes)}
+    for a in axes:
+        adj[axis_v[a]] = []
+    plabel = st.plabel
     for t, v in enumerate(thin):
-        adj[axis_v[st.plabel[v]]].append(len(links) + t)
+        adj[axis_v[plabel[v]]].append(nl + t)
     colours[CLASS_AXIS] = list(axis_v.values())
     sizes = tuple(len(c) for c in colours)
     partition = [set(c) for c in colours if c]
-    graph = pynauty.Graph(nv, adjacency_dict=adj, vertex_coloring=partition)
-    return graph, sizes, links, roles
+    return _Graph(nv, adj, partition), sizes, links, roles
 
 
 def networkx_encoding(st: Structure):
@@ -377,6 +419,7 @@ def _key(sizes, cert: bytes) -> str:
     return h.hexdigest()[:24]
 
 
+@lru_cache(maxsize=1024)
 def axis_name(i: int) -> str:
     """a, b, ..., z, aa, ab, ... (primary axes first)."""
     s = ""
@@ -394,10 +437,8 @@ def canonicalize(st: Structure) -> Canonical:
     lab = pynauty.canon_label(graph)  # lab[i] = vertex placed at canonical position i
     cert = pynauty.certificate(graph)
     key = _key(sizes, cert)
-    rank = {}
-    for pos, vert in enumerate(lab):
-        if vert < len(links):
-            rank[links[vert]] = pos
+    nl = len(links)
+    rank = {links[vert]: pos for pos, vert in enumerate(lab) if vert < nl}
     g = st.grm
     n = g.dof
     new = {v: i for i, v in enumerate(g.primary)}
@@ -445,20 +486,19 @@ def canonicalize(st: Structure) -> Canonical:
             label_map[lab] = axis_name(len(label_map))
     thin_new = tuple((a, b, label_map[lab]) for a, b, lab in thin_new)
     # Gear orientation: secondary before primary, then by number (so the last gear of an MTL
-    # reads e_<primary>_<secondary>, as the paper writes it).
-    def okey(v):
-        return (v <= n, v)
-
+    # reads e_<primary>_<secondary>, as the paper writes it). okey: canonical links are 0..nl-1,
+    # so secondary links keep their number and primary ones come after all of them.
+    okey = [v + nl if v <= n else v for v in range(nl)]
     gears = []
     flipped = set()
     for c in st.circuits:
         a, b = new[c.j], new[c.k]
-        if okey(a) < okey(b):
+        if okey[a] < okey[b]:
             gears.append((a, b))
         else:
             gears.append((b, a))
             flipped.add((b, a))
-    gears.sort(key=lambda p: (okey(p[0]), okey(p[1])))
+    gears.sort(key=lambda p: (okey[p[0]], okey[p[1]]))
     order = sorted(range(n), key=lambda i: new[g.inputs[i]])
     inputs = tuple(new[g.inputs[i]] for i in order)
     cg = GRM(tuple(range(n + 1)), inputs, thin_new, tuple(gears), "")

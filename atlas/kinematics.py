@@ -8,6 +8,7 @@ circuit equations determine the rest.
 from __future__ import annotations
 
 from fractions import Fraction
+from functools import lru_cache
 from typing import Iterable, Sequence
 
 import sympy
@@ -202,46 +203,101 @@ def to_mod(x: Fraction) -> int:
     return x.numerator * pow(x.denominator, -1, PRIME) % PRIME
 
 
+@lru_cache(maxsize=1 << 16)
+def sample_mod(name: str, seed: int) -> int:
+    """to_mod(sample_value(name, seed)), once per (name, seed)."""
+    return to_mod(sample_value(name, seed))
+
+
 def solve_mod(parent, circuits, driven: Sequence, values: dict) -> dict | None:
     """solve_numeric modulo PRIME (values: ratio name -> residue); None if singular there."""
-    layout = _layout(parent, circuits, driven)
-    if layout is None:
+    return solve_mod_rows(parent, circuits, driven, [values[ratio_name(c.j, c.k)] for c in circuits])
+
+
+def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
+    """solve_mod with the ratio residue of each circuit given in circuit order.
+
+    Elimination on sparse rows: a circuit equation names only the links of its path (those of one
+    item of a composition), so dense rows of every unknown would cost more than the elimination.
+    Rows are bucketed by their first unknown (the columns in link order); a column's pivot is the
+    first row of its bucket and only the other rows of that bucket need eliminating: the circuits
+    of an MTL form a chain, so the system is nearly triangular and little is eliminated."""
+    dset = set(driven)
+    unknown = [v for v in parent if v not in dset]
+    nu = len(unknown)
+    if len(circuits) != nu:
         return None
-    unknown, rows, col, dcol = layout
-    nu, nd = len(unknown), len(driven)
+    try:
+        order = sorted(unknown)  # GRM links are ints: the same order as _sortkey's
+    except TypeError:
+        order = sorted(unknown, key=_sortkey)
+    col = {v: i for i, v in enumerate(order)}
+    dcol = {v: t for t, v in enumerate(driven)}
+    nd = len(driven)
     P = PRIME
-    aug = []
-    for coef, name in rows:
-        e = values[name]
-        row = [0] * (nu + nd)
-        for v, (a, b) in coef.items():
-            val = (a + b * e) % P
-            if v in col:
-                row[col[v]] = (row[col[v]] + val) % P
+    buckets: list[list] = [[] for _ in range(nu)]
+    for c, e in zip(circuits, row_values):
+        # q_{j,c} - e q_{k,c} = 0 in the edge variables of the two paths: M t_unknown = -N t_driven
+        coef: dict = {}
+        for v, s in c.path_j:
+            coef[v] = coef.get(v, 0) + s
+        for v, s in c.path_k:
+            coef[v] = coef.get(v, 0) - s * e
+        row: dict = {}
+        rhs = [0] * nd
+        for v, x in coef.items():
+            i = col.get(v)
+            if i is None:
+                rhs[dcol[v]] = -x % P
             else:
-                row[nu + dcol[v]] = (row[nu + dcol[v]] - val) % P
-        aug.append(row)
+                x %= P
+                if x:
+                    row[i] = x
+        if not row:
+            return None  # an equation among the driven rotations alone
+        buckets[min(row)].append((row, rhs))
+    pivots: list = [None] * nu
     for c in range(nu):
-        piv = next((r for r in range(c, nu) if aug[r][c]), None)
-        if piv is None:
+        bucket = buckets[c]
+        if not bucket:
             return None
-        aug[c], aug[piv] = aug[piv], aug[c]
-        inv = pow(aug[c][c], -1, P)
-        rowc = [x * inv % P for x in aug[c]]
-        aug[c] = rowc
-        for r in range(nu):
-            f = aug[r][c]
-            if r != c and f:
-                aug[r] = [(x - f * y) % P for x, y in zip(aug[r], rowc)]
+        rowc, rhsc = bucket[0]
+        x = rowc[c]
+        inv = 1 if x == 1 else P - 1 if x == P - 1 else pow(x, -1, P)
+        pivots[c] = (rowc, rhsc, inv)
+        for ar, rr in bucket[1:]:
+            f = ar[c] * inv % P
+            for i, y in rowc.items():
+                x = (ar.get(i, 0) - f * y) % P
+                if x:
+                    ar[i] = x
+                else:
+                    del ar[i]
+            if not ar:
+                return None
+            rr[:] = [(a - f * b) % P for a, b in zip(rr, rhsc)]
+            buckets[min(ar)].append((ar, rr))
+    sol: list = [None] * nu
+    for c in range(nu - 1, -1, -1):
+        rowc, acc, inv = pivots[c]
+        for i, y in rowc.items():
+            if i > c:
+                acc = [a - y * b for a, b in zip(acc, sol[i])]
+        sol[c] = [a * inv % P for a in acc]
     out = {v: [int(v == d) for d in driven] for v in driven}
-    for v, i in col.items():
-        out[v] = aug[i][nu:]
+    for v in unknown:
+        out[v] = sol[col[v]]
     return out
 
 
 def tsai_mod(st: Structure, values: dict) -> list[list[int]] | None:
+    return tsai_mod_rows(st, [values[ratio_name(c.j, c.k)] for c in st.circuits])
+
+
+def tsai_mod_rows(st: Structure, row_values: Sequence[int]) -> list[list[int]] | None:
+    """tsai_mod with the residue of each circuit's ratio in circuit (= gear pair) order."""
     g = st.grm
-    sol = solve_mod(st.parent, st.circuits, list(g.primary[1:]), values)
+    sol = solve_mod_rows(st.parent, st.circuits, g.primary[1:], row_values)
     if sol is None:
         return None
     return [[sol[inp][r] for inp in g.inputs] for r in range(g.dof)]
