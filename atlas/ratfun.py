@@ -159,6 +159,45 @@ class FR:
         out.c, out.f = c, f if c else {}
         return out
 
+    def rename_plan(self) -> tuple:
+        """What :meth:`rename_by_plan` needs, for an FR renamed many times (an item's cached
+        column entry): its single-symbol factors and its other factors with their names."""
+        syms, polys = [], []
+        for poly, e in self.f.items():
+            if len(poly) == 1 and poly[0][1] == 1 and len(poly[0][0]) == 1 and poly[0][0][0][1] == 1:
+                syms.append((poly[0][0][0][0], e))
+            else:
+                polys.append((poly, e, _poly_names(poly)))
+        return self, tuple(syms), tuple(polys)
+
+    @staticmethod
+    def rename_by_plan(plan: tuple, mapping: dict) -> "FR":
+        """``plan[0].rename(mapping)`` for a mapping that is one to one on the symbols (distinct
+        names never meet in one factor)."""
+        fr, syms, polys = plan
+        if not fr.f:
+            return fr
+        c = fr.c
+        f = {}
+        for name, e in syms:
+            new, flip = mapping.get(name, (name, False))
+            f[_var_poly(new)] = -e if flip else e
+        for poly, e, names in polys:
+            r = _rename_poly_cached(poly, tuple(mapping.get(nm, (nm, False)) for nm in names))
+            if e != 1:
+                r = r ** e
+            if r.c != 1:
+                c = c * r.c
+            for k, v in r.f.items():
+                v += f.get(k, 0)
+                if v:
+                    f[k] = v
+                else:
+                    f.pop(k, None)
+        out = FR.__new__(FR)
+        out.c, out.f = c, f if c else {}
+        return out
+
     # -- views
     def key(self):
         return (self.c, tuple(sorted(self.f.items())))
@@ -225,6 +264,11 @@ def _from_terms(terms: dict) -> FR:
             out = out * FR.var(name, e)
         return out
     return FR(Fraction(c), {poly: 1})
+
+
+@lru_cache(maxsize=65536)
+def _var_poly(name: str) -> Poly:
+    return ((((name, 1),), 1),)
 
 
 @lru_cache(maxsize=65536)

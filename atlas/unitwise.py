@@ -179,6 +179,19 @@ def _item_columns(n: int, item):
     return local, _columns(local, _fr_gains({}), FR.const(1), FR.const(0))
 
 
+@lru_cache(maxsize=4096)
+def _item_plans(n: int, item):
+    """An item's cached columns as rename plans (atlas.ratfun.FR.rename_plan), with what maps its
+    own link numbers to a composition's: the local links of its placements in order, and its gear
+    pairs by local ratio name."""
+    from .exprs import ratio_name
+
+    local, lcols = _item_columns(n, item)
+    links = tuple(v for pl in local.placements[0] for _a, v in pl.links)
+    pairs = tuple((ratio_name(j, k), j, k) for j, k in local.grm.gear_pairs)
+    return links, pairs, [[x.rename_plan() for x in col] for col in lcols]
+
+
 def unitwise_factored_cached(comp: Composed, rename: dict):
     """unitwise_factored(comp, rename) from each item's cached columns, renamed: equal rational
     functions, and the factored form is unique, so the entries (and their text) are identical.
@@ -186,20 +199,19 @@ def unitwise_factored_cached(comp: Composed, rename: dict):
     An item placed in a composition gets the same unit placements as alone, only with other link
     numbers; the placements give the link correspondence."""
     from .exprs import ratio_name
+    from .ratfun import FR
 
     n = comp.dof
+    by_plan = FR.rename_by_plan
     cols = []
     for idx, it in enumerate(comp.items):
-        local, lcols = _item_columns(n, it)
-        lm = {}
-        for pl_l, pl_g in zip(local.placements[0], comp.placements[idx]):
-            for (_a, v), (_b, u) in zip(pl_l.links, pl_g.links):
-                lm[v] = u
+        links, pairs, plans = _item_plans(n, it)
+        lm = dict(zip(links, (u for pl in comp.placements[idx] for _b, u in pl.links)))
         mapping = {}
-        for j, k in local.grm.gear_pairs:
+        for local_name, j, k in pairs:
             nm = ratio_name(lm[j], lm[k])
-            mapping[ratio_name(j, k)] = rename.get(nm, (nm, False))
-        cols += [[x.rename(mapping) for x in col] for col in lcols]
+            mapping[local_name] = rename.get(nm, (nm, False))
+        cols += [[by_plan(p, mapping) for p in col] for col in plans]
     return [[cols[c][r] for c in range(n)] for r in range(n)]
 
 

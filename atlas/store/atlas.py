@@ -7,6 +7,7 @@ import json
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from fractions import Fraction
+from operator import itemgetter
 from typing import Iterable, Iterator
 
 from sqlalchemy import Integer, bindparam, func, insert, select, update
@@ -202,12 +203,14 @@ def _insert_many(conn, table, rows: list[dict]) -> None:
     if k not in _COMPILED:
         _COMPILED[k] = _compiled_insert(conn.dialect, table, cols)
     sql, names, procs = _COMPILED[k]
-    if procs:
-        rows = [{c: (procs[c](v) if c in procs else v) for c, v in r.items()} for r in rows]
-    if names is not None:
-        params = [tuple(r[n] for n in names) for r in rows]
+    if names is None:  # a named parameter style
+        params = [{c: (procs[c](v) if c in procs else v) for c, v in r.items()} for r in rows] if procs else rows
     else:
-        params = rows
+        get = itemgetter(*names)
+        params = [get(r) for r in rows] if len(names) > 1 else [(get(r),) for r in rows]
+        if procs:
+            fs = [procs.get(nm) for nm in names]
+            params = [tuple(v if f is None else f(v) for f, v in zip(fs, t)) for t in params]
     conn.exec_driver_sql(sql, params)
 
 
