@@ -672,7 +672,8 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
         return Candidate("singular")
     try:
         A_u = unitwise_mod_rows(comp, vals)
-    except ZeroDivisionError:  # a gain's denominator vanishes at this point: use exact rationals
+    except (ZeroDivisionError, ValueError):
+        # a gain's denominator vanishes at this point (pow(0, -1, p) raises ValueError): exact rationals
         point = {nm: sample_value(nm, s) for nm in (ratio_name(j, k) for j, k in gears)}
         A_u, A_t = unitwise_numeric(comp, point), tsai_numeric(st, point)
     if A_u != A_t:

@@ -291,8 +291,8 @@ def unitwise_mod_rows(comp: Composed, gear_values) -> list[list[int]]:
 
 
 def unitwise_mod(comp: Composed, values: dict) -> list[list[int]]:
-    """A modulo PRIME at a point (``values``: ratio name -> residue). ZeroDivisionError (from
-    pow) when a gain's denominator vanishes at the point."""
+    """A modulo PRIME at a point (``values``: ratio name -> residue). ValueError (from
+    pow(0, -1, PRIME)) when a gain's denominator vanishes at the point."""
     from .exprs import ratio_name
 
     return unitwise_mod_rows(comp, [values[ratio_name(j, k)] for j, k in comp.grm.gear_pairs])

@@ -87,3 +87,22 @@ def test_nauty_graph_built_in_one_go_equals_pynauty_constructor():
         slow = pynauty.Graph(fast.number_of_vertices, adjacency_dict=fast.adjacency_dict, vertex_coloring=fast.vertex_coloring)
         assert pynauty.certificate(fast) == pynauty.certificate(slow)
         assert pynauty.canon_label(fast) == pynauty.canon_label(slow)
+
+
+def test_vanishing_gain_denominator_falls_back_to_exact_rationals(monkeypatch):
+    # pow(0, -1, p) raises ValueError: the check must then compare the exact matrices instead
+    import atlas.enumerate as E
+
+    items = E.mtl_items(3, 5)
+    checked = 0
+    for idx in list(E.candidates(3, items, 5))[:20]:
+        its, sup = [items[i].item for i in idx], [s for i in idx for s in items[i].supports]
+        want = E.evaluate_candidate(3, its, sup)
+        if want.status != "ok":
+            continue
+        with monkeypatch.context() as m:
+            m.setattr(E, "unitwise_mod_rows", lambda comp, vals: pow(0, -1, (1 << 61) - 1))
+            got = E.evaluate_candidate(3, its, sup)
+        assert got.status == "ok" and got.key == want.key
+        checked += 1
+    assert checked >= 3
