@@ -528,16 +528,22 @@ def find_jump_overs(A: sympy.Matrix, inputs: Sequence[int]) -> list[JumpOver]:
     return sorted(_iter_jump_overs(A, inputs), key=lambda j: (j.column, j.joint))
 
 
+def _factored_candidates(cells) -> list[tuple[int, int]]:
+    """(row, column) of the FR cells that can vanish and have a later non-zero entry in their
+    column, by column, then row."""
+    n = len(cells)
+    return [
+        (r, c)
+        for c in range(n)
+        for r in range(n - 1)
+        if cells[r][c].klass() == "can_vanish" and any(not cells[rr][c].is_zero() for rr in range(r + 1, n))
+    ]
+
+
 def find_jump_overs_factored(cells, inputs: Sequence[int]) -> list[JumpOver]:
     """find_jump_overs for a matrix of atlas.ratfun.FR cells (the enumerator's exact form): the
     same rules and results, without re-cancelling or re-factoring the entries."""
-    n = len(cells)
-    cands = []
-    for c in range(n):
-        for r in range(n - 1):
-            x = cells[r][c]
-            if x.klass() == "can_vanish" and any(not cells[rr][c].is_zero() for rr in range(r + 1, n)):
-                cands.append((r, c))
+    cands = _factored_candidates(cells)
     if not cands:
         return []
     prep = _Prepared.from_factored(cells)
@@ -555,13 +561,7 @@ def find_jump_overs_fast(cells, inputs: Sequence[int]) -> list[dict]:
     ``f = 0`` only if it is ``f`` itself, so a later entry is silenced exactly when ``f`` is one of
     its numerator factors, and the condition is inadmissible exactly when ``f`` divides a
     denominator. Only a determinant that vanishes at every witness goes back to sympy."""
-    n = len(cells)
-    cands = []
-    for c in range(n):
-        for r in range(n - 1):
-            x = cells[r][c]
-            if x.klass() == "can_vanish" and any(not cells[rr][c].is_zero() for rr in range(r + 1, n)):
-                cands.append((r, c))
+    cands = _factored_candidates(cells)
     if not cands:
         return []
     names: set = set()
