@@ -39,7 +39,7 @@ EXAMPLES = ROOT / "atlas" / "data" / "examples"
 
 # Files the documentation names that are not in the repository: the atlas a run creates, and the
 # file db/README.md tells a developer to create when the schema gets a version 2.
-NOT_IN_REPO = {"db/atlas.sqlite", "db/schema-v1.sql"}
+NOT_IN_REPO = {"db/atlas.sqlite"}  # made by the first enumerate, not committed
 
 
 def schema_valid(doc) -> bool:
