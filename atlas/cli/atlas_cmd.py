@@ -268,6 +268,23 @@ def _on_int(signum, frame):
 _UNSAFE = {f.__code__ for f in (_before_fork, _after_fork_in_child, _prctl, _kill_children, _start_watchdog, _restore_in_child)}
 
 
+def _owns_process() -> bool:
+    """Whether the command runs as the process's own program (not inside another one, e.g. a
+    test's CliRunner, whose streams replace the standard ones)."""
+    return sys.stdout is sys.__stdout__ and sys.stderr is sys.__stderr__
+
+
+def _after_done(signum, frame):
+    """A stop signal once the run is marked done and the command is ending: say so, exit 130."""
+    if os.getpid() != _MAIN_PID:
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
+    sys.stderr.write("grm-atlas: interrupted after the run had finished; the atlas is complete for it\n")
+    sys.stderr.flush()
+    os._exit(130)
+
+
 def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
     """After SIGINT / SIGTERM: mark the run, stop the workers, say so, exit 130. Write
     transactions defer the signals (Store.session), so nothing is half-written here; the mark
@@ -294,7 +311,7 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     _kill_children()
-    if sys.stdout is sys.__stdout__ and sys.stderr is sys.__stderr__:
+    if _owns_process():
         # the command owns the process (it is not run inside another program, e.g. a test's
         # CliRunner): everything is committed and the workers are stopped, so skip the
         # interpreter's teardown, which alone can take most of the 2 s on a loaded machine
@@ -399,14 +416,23 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     except (KeyboardInterrupt, _Terminated):
         _end_interrupted(store, run_id, stats, parts, status == "done")
     finally:
-        if not _STOP:  # after a stop signal they stay ignored until the process has exited
-            if status == "failed" and run_id is not None:
-                try:
-                    A.finish_run(store, run_id, "failed", None, timeout=5.0)
-                except Exception:
-                    pass
-            _set_signal(signal.SIGTERM, old_term)
-            _set_signal(signal.SIGINT, old_int)
+        try:
+            if not _STOP:  # after a stop signal they stay ignored until the process has exited
+                if status == "failed" and run_id is not None:
+                    try:
+                        A.finish_run(store, run_id, "failed", None, timeout=5.0)
+                    except Exception:
+                        pass
+                if status == "done" and _owns_process():
+                    # the process ends next: a signal from here on finds the run complete (with
+                    # the old handlers back, a Ctrl-C now would end as an unexplained "aborted")
+                    _set_signal(signal.SIGTERM, _after_done)
+                    _set_signal(signal.SIGINT, _after_done)
+                else:
+                    _set_signal(signal.SIGTERM, old_term)
+                    _set_signal(signal.SIGINT, old_int)
+        except (KeyboardInterrupt, _Terminated):  # a stop signal while this block ran
+            _end_interrupted(store, run_id, stats, parts, status == "done")
 
 
 # ------------------------------------------------------------------ counts
