@@ -8,6 +8,7 @@ import shutil
 import sqlite3
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from atlas.canonical import analyse, canonicalize
@@ -110,3 +111,19 @@ def example_json_keys() -> set[str]:
 
 def counts_of(db: Path) -> list[dict]:
     return json.loads(ok("counts", "--db", db, "--format", "json").stdout)
+
+
+# fixtures shared by the CLI and store test modules (each imports them by name)
+
+
+@pytest.fixture(autouse=True)
+def _isolated(monkeypatch, tmp_path):
+    """No test sees $ATLAS_DB or could create the repo's db/atlas.sqlite."""
+    monkeypatch.delenv("ATLAS_DB", raising=False)
+    monkeypatch.chdir(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def db310(tmp_path_factory):
+    """An atlas of 3 DOF up to 10 links, built once per module (copy it before changing it)."""
+    return built_db(tmp_path_factory, 3, 10)

@@ -20,21 +20,10 @@ from atlas.kinematics import tsai_numeric
 from atlas.model import GRM
 
 from atlas_helpers import (
-    assert_one_line_error, built_db, copy_db, counts_of, example_json_keys, example_key, export_json, invoke, ok, sql,
+    assert_one_line_error, built_db, copy_db, counts_of, example_json_keys, example_key, export_json, invoke, ok, sql, _isolated, db310,
 )
 
 GRAPH_KEYS = example_json_keys()
-
-
-@pytest.fixture(autouse=True)
-def _isolated(monkeypatch, tmp_path):
-    monkeypatch.delenv("ATLAS_DB", raising=False)
-    monkeypatch.chdir(tmp_path)
-
-
-@pytest.fixture(scope="module")
-def db310(tmp_path_factory):
-    return built_db(tmp_path_factory, 3, 10)
 
 
 @pytest.fixture(scope="module")

@@ -16,24 +16,13 @@ import click
 import pytest
 
 
-from atlas_helpers import assert_one_line_error, built_db, copy_db, export_json, invoke, ok, sql
+from atlas_helpers import assert_one_line_error, built_db, copy_db, export_json, invoke, ok, sql, _isolated, db310
 
 ROOT = Path(__file__).resolve().parent.parent
 MAIN = importlib.import_module("atlas.cli.main")  # the module (atlas.cli.main is also the entry function)
 FIG = ROOT / "atlas" / "data" / "examples"
 PATTERN = "x x x / 0 0 x / 0 x 0"  # fig1's and fig3's pattern
 FORMATS = ("table", "json", "jsonl", "csv", "tsv")
-
-
-@pytest.fixture(autouse=True)
-def _isolated(monkeypatch, tmp_path):
-    monkeypatch.delenv("ATLAS_DB", raising=False)
-    monkeypatch.chdir(tmp_path)
-
-
-@pytest.fixture(scope="module")
-def db310(tmp_path_factory):
-    return built_db(tmp_path_factory, 3, 10)
 
 
 @pytest.fixture(scope="module")

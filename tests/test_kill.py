@@ -16,17 +16,11 @@ import pytest
 
 from atlas.store.db import open_store
 
-from atlas_helpers import built_db, counts_of, ok, sql
+from atlas_helpers import built_db, counts_of, ok, sql, _isolated
 
 ARGS = ["enumerate", "--dof", "3", "--max-links", "11"]
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
-
-
-@pytest.fixture(autouse=True)
-def _isolated(monkeypatch, tmp_path):
-    monkeypatch.delenv("ATLAS_DB", raising=False)
-    monkeypatch.chdir(tmp_path)
 
 
 @pytest.fixture(scope="module")

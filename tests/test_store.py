@@ -22,16 +22,9 @@ from atlas.store import migrations, models
 from atlas.store.db import open_store, resolve_url
 from atlas.store.models import DecompositionRow, EntryRow, GRMRow, GRMUnitRow, JumpOverRow, Meta, Run
 
-from atlas_helpers import assert_one_line_error, built_db, copy_db, example_key, invoke, ok, sql
+from atlas_helpers import _isolated, assert_one_line_error, built_db, copy_db, example_key, invoke, ok, sql
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture(autouse=True)
-def _isolated(monkeypatch, tmp_path):
-    """No test sees $ATLAS_DB or could create the repo's db/atlas.sqlite."""
-    monkeypatch.delenv("ATLAS_DB", raising=False)
-    monkeypatch.chdir(tmp_path)
 
 
 @pytest.fixture(scope="module")

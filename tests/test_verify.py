@@ -11,18 +11,7 @@ import pytest
 from atlas.store import atlas as A
 from atlas.store.db import open_store
 
-from atlas_helpers import built_db, copy_db, invoke, ok, sql
-
-
-@pytest.fixture(autouse=True)
-def _isolated(monkeypatch, tmp_path):
-    monkeypatch.delenv("ATLAS_DB", raising=False)
-    monkeypatch.chdir(tmp_path)
-
-
-@pytest.fixture(scope="module")
-def db310(tmp_path_factory):
-    return built_db(tmp_path_factory, 3, 10)
+from atlas_helpers import built_db, copy_db, invoke, ok, sql, _isolated, db310
 
 
 @pytest.fixture
