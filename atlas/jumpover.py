@@ -327,16 +327,10 @@ def _solve_parts(poly):
     return None if best is None else best[1:]
 
 
-def _value_polys(a: dict, b: dict) -> tuple:
-    """The irreducible non-monomial factors of b and a (those of the solved value -b/a: f is
-    irreducible, so a and b are coprime and nothing cancels)."""
-    from .ratfun import _factor_terms
-
-    vpolys = []
-    for terms in (b, a):
-        fr = _factor_terms(terms)
-        vpolys += [q for q, e in fr.f.items() if e > 0 and len(q) > 1]
-    return tuple(vpolys)
+def _value_polys(fb, fa) -> tuple:
+    """The irreducible non-monomial factors of b and a, given factored (those of the solved value
+    -b/a: f is irreducible, so a and b are coprime and nothing cancels)."""
+    return tuple(q for fr in (fb, fa) for q, e in fr.f.items() if e > 0 and len(q) > 1)
 
 
 @lru_cache(maxsize=1 << 14)
@@ -349,7 +343,9 @@ def _choose_poly(poly) -> _Choice | None:
         return None
     x, a, b = parts
     value = canonical(-_poly_sympy(b) / _poly_sympy(a))
-    vpolys = _value_polys(a, b)
+    from .ratfun import _factor_terms
+
+    vpolys = _value_polys(_factor_terms(b), _factor_terms(a))
     vf = tuple(_factor_expr(q) for q in vpolys)
     return _Choice(_factor_expr(poly), symbol(x), value, vf, tuple(a.items()), tuple(b.items()), vpolys)
 
@@ -599,12 +595,21 @@ def find_jump_overs_fast(cells, inputs: Sequence[int]) -> list[dict]:
     return out  # candidates run by column, then joint: already in find_jump_overs' order
 
 
+def _lex_lead_positive(poly, order_key) -> bool:
+    """Whether poly's leading coefficient in lex order is positive, the generators ordered by
+    order_key."""
+    order = sorted(_poly_names(poly), key=order_key)
+    return max(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order))[1] > 0
+
+
+def _negated(poly):
+    return tuple((m, -k) for m, k in poly)
+
+
 def _lex_signed(poly):
     """poly with the sign _normalise_sign gives it: the leading coefficient in lex order, the
     generators in natural order, made positive."""
-    order = sorted(_poly_names(poly), key=_natural)
-    lead = max(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order))
-    return poly if lead[1] > 0 else tuple((m, -k) for m, k in poly)
+    return poly if _lex_lead_positive(poly, _natural) else _negated(poly)
 
 
 def _printed_terms(poly):
@@ -658,10 +663,8 @@ def _sympy_signed(fr):
     c = fr.c
     parts = []
     for q, e in fr.f.items():
-        order = sorted(_poly_names(q), key=_sympy_gen_key)
-        lead = max(q, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order))
-        if lead[1] < 0:
-            q = tuple((m, -k) for m, k in q)
+        if not _lex_lead_positive(q, _sympy_gen_key):
+            q = _negated(q)
             if e % 2:
                 c = -c
         parts.append((q, e))
@@ -698,7 +701,7 @@ def _value_text(fr) -> str:
     if c == -1 and not syms and len(sums) == 1 and sums[0][1] == 1:
         # factor()'s _keep_coeff: -1 times a lone sum is the sum negated term by term
         q = sums[0][0]
-        return _poly_text(_printed_terms(tuple((m, -k) for m, k in q)))
+        return _poly_text(_printed_terms(_negated(q)))
     sign = "-" if c < 0 else ""
     p, d = abs(c.numerator), c.denominator
     num = ([str(p)] if p != 1 else []) + [t if e == 1 else f"{t}**{e}" for t, e in items if e > 0]
@@ -719,8 +722,7 @@ def _choose_fast(poly):
         return None
     x, a, b = parts
     fb, fa = _factor_terms(b), _factor_terms(a)
-    vpolys = tuple(q for fr in (fb, fa) for q, e in fr.f.items() if e > 0 and len(q) > 1)
-    return x, _value_text(FR(Fraction(-1)) * fb * fa ** -1), tuple(a.items()), tuple(b.items()), vpolys
+    return x, _value_text(FR(Fraction(-1)) * fb * fa ** -1), tuple(a.items()), tuple(b.items()), _value_polys(fb, fa)
 
 
 @lru_cache(maxsize=1 << 16)
