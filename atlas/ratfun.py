@@ -128,36 +128,7 @@ class FR:
 
     # -- renaming: name -> (new name, flipped); a flipped symbol s becomes 1/t
     def rename(self, mapping: dict) -> "FR":
-        if not self.f:  # a constant (or zero) names nothing; FRs are never changed in place
-            return self
-        c = self.c
-        f: dict = {}
-
-        def put(k, e):
-            v = f.get(k, 0) + e
-            if v:
-                f[k] = v
-            else:
-                f.pop(k, None)
-
-        for poly, e in self.f.items():
-            if len(poly) == 1 and poly[0][1] == 1 and len(poly[0][0]) == 1 and poly[0][0][0][1] == 1:
-                # a single ratio symbol (most factors): renamed, inverted when flipped
-                name = poly[0][0][0][0]
-                new, flip = mapping.get(name, (name, False))
-                put(((((new, 1),), 1),), -e if flip else e)
-                continue
-            names = _poly_names(poly)
-            r = _rename_poly_cached(poly, tuple(mapping.get(nm, (nm, False)) for nm in names))
-            if e != 1:
-                r = r ** e
-            if r.c != 1:  # Fraction products are slow, and most renamed factors keep content 1
-                c = c * r.c
-            for k, v in r.f.items():
-                put(k, v)
-        out = FR.__new__(FR)
-        out.c, out.f = c, f if c else {}
-        return out
+        return FR.rename_by_plan(self.rename_plan(), mapping)
 
     def rename_plan(self) -> tuple:
         """What :meth:`rename_by_plan` needs, for an FR renamed many times (an item's cached
@@ -172,8 +143,8 @@ class FR:
 
     @staticmethod
     def rename_by_plan(plan: tuple, mapping: dict) -> "FR":
-        """``plan[0].rename(mapping)`` for a mapping that is one to one on the symbols (distinct
-        names never meet in one factor)."""
+        """``plan[0]`` renamed (see :meth:`rename`) from its plan; a constant (or zero) names
+        nothing and is returned as it is (FRs are never changed in place)."""
         fr, syms, polys = plan
         if not fr.f:
             return fr
@@ -181,7 +152,12 @@ class FR:
         f = {}
         for name, e in syms:
             new, flip = mapping.get(name, (name, False))
-            f[_var_poly(new)] = -e if flip else e
+            k = _var_poly(new)
+            v = f.get(k, 0) + (-e if flip else e)  # two names may map to one
+            if v:
+                f[k] = v
+            else:
+                f.pop(k, None)
         for poly, e, names in polys:
             r = _rename_poly_cached(poly, tuple(mapping.get(nm, (nm, False)) for nm in names))
             if e != 1:
