@@ -163,6 +163,14 @@ def _before_fork():
 
 
 _PARENT: list = []  # (pid, prctl) of the main process forking from its main thread
+_DONE: list = []  # the run marked done by this process's enumerate, once it is
+AFTER_DONE = "grm-atlas: interrupted after the run had finished; the atlas is complete for it"
+
+
+def interrupted_after_done() -> bool:
+    """Whether a Ctrl-C that reached the CLI group (as click's Abort) came once this process's
+    enumerate had marked its run done: the group then says so instead of 'aborted'."""
+    return bool(_DONE)
 
 
 def _prctl():
@@ -280,7 +288,7 @@ def _after_done(signum, frame):
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
-    sys.stderr.write("grm-atlas: interrupted after the run had finished; the atlas is complete for it\n")
+    sys.stderr.write(AFTER_DONE + "\n")
     sys.stderr.flush()
     os._exit(130)
 
@@ -301,7 +309,7 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
     if parts is not None:
         parts.close()  # a suspended local pool: terminate its workers now, not at exit
     if done:
-        msg = "grm-atlas: interrupted after the run had finished; the atlas is complete for it"
+        msg = AFTER_DONE
     elif marked:
         msg = "grm-atlas: interrupted; what was written is whole; run the same command again to complete it"
     else:
@@ -344,7 +352,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
     _MAIN_PID = os.getpid()
-    for state in (_STOP, _RAISED, _PARENT):
+    for state in (_STOP, _RAISED, _PARENT, _DONE):
         state.clear()
     # installed before the database is opened: from here on a signal always ends in exit 130
     old_term = _set_signal(signal.SIGTERM, _on_term)
@@ -402,6 +410,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
         }
         A.finish_run(store, run_id, "done", summary)
         status = "done"
+        _DONE.append(run_id)
         if fmt == "json":
             emit_json(summary)
         else:

@@ -94,7 +94,11 @@ class AtlasGroup(click.Group):
             click.echo(f"grm-atlas: error: {exc}", err=True)
             sys.exit(2)
         except click.Abort:
-            click.echo("grm-atlas: aborted", err=True)
+            cmd = sys.modules.get("atlas.cli.atlas_cmd")  # loaded only if an atlas command ran
+            if cmd is not None and cmd.interrupted_after_done():
+                click.echo(cmd.AFTER_DONE, err=True)  # Ctrl-C in the command's last moments
+            else:
+                click.echo("grm-atlas: aborted", err=True)
             sys.exit(130)
         except BrokenPipeError:  # `grm-atlas list | head`
             sys.exit(0)
