@@ -30,7 +30,7 @@ from .exprs import ratio_name, sample_value
 from .kinematics import det_mod, sample_mod, tsai_mod_rows, tsai_numeric
 from .model import GRMError
 from .runtime import fewer_collections
-from .unitwise import unitwise_factored_cached, unitwise_mod_rows, unitwise_numeric
+from .unitwise import unitwise_cells_cached, unitwise_mod_rows, unitwise_numeric
 
 UNIT_SETS = ("published", "extended")
 _clock = time.process_time
@@ -786,18 +786,18 @@ def symbolic_record(cand: Candidate, with_jump_over: bool = True, times: Counter
     collects CPU seconds under 'symbolic' and 'jump_over'."""
     t0 = _clock() if times is not None else 0.0
     comp, canon = cand.comp, cand.canon
-    F = unitwise_factored_cached(comp, canonical_rename(comp, canon))
+    F, T, K = unitwise_cells_cached(comp, canonical_rename(comp, canon))
     n = comp.dof
-    order = canon.column_order
-    cells = [[F[r][order[c]] for c in range(n)] for r in range(n)]
-    rows = [[x.text() for x in row] for row in cells]
-    classes = [[x.klass() for x in row] for row in cells]
+    order = [canon.column_order[c] for c in range(n)]
+    cells = [[row[o] for o in order] for row in F]
+    rows = [[row[o] for o in order] for row in T]
+    classes = [[row[o] for o in order] for row in K]
     g = canon.grm.to_json()
     rec = GRMRecord(cand.key, n, cand.links, g, rows, [decomposition_json(comp, canon)], entry_classes=classes)
     if times is not None:
         t1 = _clock()
         times["symbolic"] += t1 - t0
-    if with_jump_over and _may_jump(cells):
+    if with_jump_over and _may_jump(cells, classes):
         from .jumpover import find_jump_overs_fast
 
         rec.jump_over = find_jump_overs_fast(cells, g["inputs"])
@@ -806,16 +806,16 @@ def symbolic_record(cand: Candidate, with_jump_over: bool = True, times: Counter
     return rec
 
 
-def _may_jump(cells) -> bool:
+def _may_jump(cells, classes) -> bool:
     """Cheap exact pre-filter: an entry can give a jump-over only if one of its vanishing
     numerator factors does not divide every later non-zero entry of its column (a shared factor
     set to zero silences the rest of the column too)."""
     n = len(cells)
     for c in range(n):
         for r in range(n - 1):
-            x = cells[r][c]
-            if x.klass() != "can_vanish":
+            if classes[r][c] != "can_vanish":
                 continue
+            x = cells[r][c]
             later = [cells[rr][c] for rr in range(r + 1, n) if not cells[rr][c].is_zero()]
             for poly, e in x.f.items():
                 if e > 0 and len(poly) > 1 and any(y.f.get(poly, 0) <= 0 for y in later):
@@ -988,7 +988,8 @@ def merge(parts: Iterable[tuple[dict, Stats]]) -> tuple[list[GRMRecord], Stats]:
     out = sorted(merged.values(), key=lambda r: (r.dof, r.links, r.key))
     found = 0
     for r in out:
-        r.decompositions.sort(key=lambda d: json.dumps(d, sort_keys=True))
+        if len(r.decompositions) > 1:  # (most keys have one: no text to make)
+            r.decompositions.sort(key=lambda d: json.dumps(d, sort_keys=True))
         found += len(r.decompositions)
         total.by_size[(r.dof, r.links, "jointed" if r.jointed else "disjointed")] += 1
     total.stored = len(out)

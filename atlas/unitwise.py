@@ -194,25 +194,49 @@ def _item_plans(n: int, item):
 
 def unitwise_factored_cached(comp: Composed, rename: dict):
     """unitwise_factored(comp, rename) from each item's cached columns, renamed: equal rational
-    functions, and the factored form is unique, so the entries (and their text) are identical.
+    functions, and the factored form is unique, so the entries (and their text) are identical."""
+    return unitwise_cells_cached(comp, rename)[0]
+
+
+def unitwise_cells_cached(comp: Composed, rename: dict):
+    """(entries, texts, classes) of A, each n x n: unitwise_factored_cached's entries with their
+    FR.text() and FR.klass().
 
     An item placed in a composition gets the same unit placements as alone, only with other link
-    numbers; the placements give the link correspondence."""
+    numbers; the placements give the link correspondence. An item renamed to the same names
+    recurs in many GRMs of a run (about 5 times in 6 at 3 DOF), so its renamed columns are
+    cached with their texts."""
     from .exprs import ratio_name
-    from .ratfun import FR
 
     n = comp.dof
-    by_plan = FR.rename_by_plan
-    cols = []
+    cols, texts, klasses = [], [], []
     for idx, it in enumerate(comp.items):
-        links, pairs, plans = _item_plans(n, it)
+        links, pairs, _plans = _item_plans(n, it)
         lm = dict(zip(links, (u for pl in comp.placements[idx] for _b, u in pl.links)))
-        mapping = {}
-        for local_name, j, k in pairs:
+        targets = []
+        for _local, j, k in pairs:
             nm = ratio_name(lm[j], lm[k])
-            mapping[local_name] = rename.get(nm, (nm, False))
-        cols += [[by_plan(p, mapping) for p in col] for col in plans]
-    return [[cols[c][r] for c in range(n)] for r in range(n)]
+            targets.append(rename.get(nm, (nm, False)))
+        c, t, k = _renamed_item(n, it, tuple(targets))
+        cols += c
+        texts += t
+        klasses += k
+    rng = range(n)
+    return ([[cols[c][r] for c in rng] for r in rng], [[texts[c][r] for c in rng] for r in rng],
+            [[klasses[c][r] for c in rng] for r in rng])
+
+
+@lru_cache(maxsize=32768)  # bounded, as _item_plans: a worker must stay small at 4-5 DOF
+def _renamed_item(n: int, item, targets: tuple):
+    """An item's columns renamed (its gear pairs' local ratio names -> ``targets``, in the order
+    of _item_plans' pairs), with their texts and classes."""
+    from .ratfun import FR
+
+    _links, pairs, plans = _item_plans(n, item)
+    mapping = {local: tg for (local, _j, _k), tg in zip(pairs, targets)}
+    by_plan = FR.rename_by_plan
+    cols = [[by_plan(p, mapping) for p in col] for col in plans]
+    return cols, [[x.text() for x in col] for col in cols], [[x.klass() for x in col] for col in cols]
 
 
 # ------------------------------------------------------------------ modular check
