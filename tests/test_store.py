@@ -621,3 +621,37 @@ def test_finish_run_waits_only_its_timeout(tmp_path):
         assert s.connection().exec_driver_sql("PRAGMA busy_timeout").scalar() == 60000
     A.finish_run(store, run, "interrupted", None)
     assert sql(tmp_path / "a.sqlite", "SELECT status FROM runs") == [("interrupted",)]
+
+
+# ------------------------------------------------------------------ record JSON (orjson)
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as hst  # noqa: E402
+
+from atlas.store.db import dumps, record_dumps  # noqa: E402
+
+_json_values = hst.recursive(
+    hst.none() | hst.booleans() | hst.integers(min_value=-(2**70), max_value=2**70) | hst.text(),
+    lambda inner: hst.lists(inner, max_size=5) | hst.dictionaries(hst.text(), inner, max_size=5),
+    max_leaves=30,
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(_json_values)
+def test_record_dumps_is_dumps_for_every_float_free_value(value):
+    """Any text (control characters, quotes, non-ASCII, surrogates), key order, big integers:
+    the same string as json.dumps(sort_keys=True, compact), by orjson or by the fallback."""
+    assert record_dumps(value) == dumps(value)
+
+
+def test_record_dumps_falls_back_where_orjson_differs():
+    assert record_dumps({"b": "é", "a": 1}) == '{"a":1,"b":"\\u00e9"}'  # json escapes non-ASCII
+    assert record_dumps({"x": 2**64}) == '{"x":18446744073709551616}'  # beyond orjson's integers
+    assert record_dumps({2: "a", 10: "b"}) == '{"2":"a","10":"b"}'  # int keys: json sorts them as ints
+
+
+def test_record_dumps_on_enumerated_records():
+    for rec in enumerate_grms(3, 10) + enumerate_grms(2, 8, units="extended"):
+        for obj in [rec.graph, *rec.decompositions, *rec.jump_over]:
+            assert record_dumps(obj) == dumps(obj)

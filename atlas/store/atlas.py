@@ -16,7 +16,7 @@ from sqlalchemy.orm import selectinload
 from ..lazy import lazy_attr, lazy_module
 from ..model import GRM, GRMError
 from ..runtime import fewer_collections
-from .db import Store, dumps, versions
+from .db import Store, dumps, record_dumps, versions
 from .models import DecompositionRow, EntryRow, GRMRow, GRMUnitRow, JumpOverRow, Run, UnitRow
 
 # imported at first use: `grm-atlas counts` needs none of these (the store and SQLAlchemy only)
@@ -134,7 +134,7 @@ def _new_row(rec: GRMRecord, run_id: int | None) -> dict:
     """The grms row of a record not yet stored (its id comes from the database)."""
     return {
         "key": rec.key, "dof": rec.dof, "links": rec.links, "gear_pairs": rec.gear_pairs, "jointed": rec.jointed,
-        "jump_over": rec.jump_over_capable, "pattern": rec.pattern, "graph": dumps(rec.graph), "run_id": run_id,
+        "jump_over": rec.jump_over_capable, "pattern": rec.pattern, "graph": record_dumps(rec.graph), "run_id": run_id,
     }
 
 
@@ -147,14 +147,14 @@ class _Prepared:
     decs: list[tuple[str, dict]]  # (digest, row values) in the record's order, one per digest
     units: list[str]  # units of its decompositions, in order of first use
     row: dict | None = None  # grms values, for a record that turns out to be new
-    entries: list[dict] | None = None
+    entries: list[tuple] | None = None  # (row, col, expr, cls): _ENTRY_COLS after grm_id
     jump_overs: list[dict] | None = None
 
 
 def _prepare(rec: GRMRecord) -> _Prepared:
     decs, seen, units = [], set(), {}
     for d in rec.decompositions:
-        data = dumps(d)
+        data = record_dumps(d)
         dg = hashlib.sha256(data.encode()).hexdigest()[:32]  # _digest, without dumping twice
         if dg not in seen:
             seen.add(dg)
@@ -168,13 +168,15 @@ def _prepare(rec: GRMRecord) -> _Prepared:
 def _fill_new(p: _Prepared, run_id: int | None) -> None:
     rec = p.rec
     p.row = _new_row(rec, run_id)
+    # (row, col, expr, cls), as _ENTRY_COLS without grm_id: the enumerator knows the classes; a
+    # record read from elsewhere gets them recomputed
+    classes = rec.entry_classes or [[entry_class(t) for t in rowtxt] for rowtxt in rec.structure_matrix]
     p.entries = [
-        # the enumerator knows the classes; a record read from elsewhere gets them recomputed
-        {"row": r + 1, "col": c, "expr": t, "cls": rec.entry_classes[r][c] if rec.entry_classes else entry_class(t)}
-        for r, rowtxt in enumerate(rec.structure_matrix)
-        for c, t in enumerate(rowtxt)
+        (r, c, t, k)
+        for r, (rowtxt, rowcls) in enumerate(zip(rec.structure_matrix, classes), 1)
+        for c, (t, k) in enumerate(zip(rowtxt, rowcls))
     ]
-    p.jump_overs = [{"ordinal": i, "joint": j["joint"], "input": j["input"], "data": dumps(j)} for i, j in enumerate(rec.jump_over)]
+    p.jump_overs = [{"ordinal": i, "joint": j["joint"], "input": j["input"], "data": record_dumps(j)} for i, j in enumerate(rec.jump_over)]
 
 
 def _chunks(seq: list, n: int = 400):
@@ -199,19 +201,30 @@ def _insert_many(conn, table, rows: list[dict]) -> None:
     value put through its column type's bind processor, and the rows handed to the driver's
     executemany in the dialect's parameter style."""
     cols = tuple(rows[0])
+    get = itemgetter(*cols)
+    _insert_tuples(conn, table, cols, [get(r) for r in rows] if len(cols) > 1 else [(get(r),) for r in rows])
+
+
+def _insert_tuples(conn, table, cols: tuple, rows: list[tuple]) -> None:
+    """_insert_many for rows given as tuples of the values of ``cols``, in that order."""
     k = (conn.dialect.name, conn.dialect.paramstyle, table.name, cols)
     if k not in _COMPILED:
         _COMPILED[k] = _compiled_insert(conn.dialect, table, cols)
     sql, names, procs = _COMPILED[k]
     if names is None:  # a named parameter style
-        params = [{c: (procs[c](v) if c in procs else v) for c, v in r.items()} for r in rows] if procs else rows
+        params = [{c: (procs[c](v) if c in procs else v) for c, v in zip(cols, r)} for r in rows]
     else:
-        get = itemgetter(*names)
-        params = [get(r) for r in rows] if len(names) > 1 else [(get(r),) for r in rows]
+        if list(names) != list(cols):
+            get = itemgetter(*(cols.index(nm) for nm in names))
+            rows = [get(r) for r in rows] if len(names) > 1 else [(get(r),) for r in rows]
+        params = rows
         if procs:
             fs = [procs.get(nm) for nm in names]
-            params = [tuple(v if f is None else f(v) for f, v in zip(fs, t)) for t in params]
+            params = [tuple(v if f is None else f(v) for f, v in zip(fs, t)) for t in rows]
     conn.exec_driver_sql(sql, params)
+
+
+_ENTRY_COLS = ("grm_id", "row", "col", "expr", "cls")
 
 
 def _write_batch(conn, batch: list[_Prepared], run_id: int | None, rep: "WriteReport") -> None:
@@ -253,7 +266,7 @@ def _write_batch(conn, batch: list[_Prepared], run_id: int | None, rep: "WriteRe
         gid = ids[p.rec.key]
         if new.get(p.rec.key) is p:
             rep.new += 1
-            entries += [dict(e, grm_id=gid) for e in p.entries]
+            entries += [(gid, *e) for e in p.entries]
             jumps += [dict(j, grm_id=gid) for j in p.jump_overs]
         else:
             rep.present += 1
@@ -268,7 +281,9 @@ def _write_batch(conn, batch: list[_Prepared], run_id: int | None, rep: "WriteRe
             if u not in hu:
                 hu.add(u)
                 units.append({"grm_id": gid, "unit": u})
-    for table, rows in ((E, entries), (D, decs), (U, units), (J, jumps)):
+    if entries:
+        _insert_tuples(conn, E, _ENTRY_COLS, entries)
+    for table, rows in ((D, decs), (U, units), (J, jumps)):
         if rows:
             _insert_many(conn, table, rows)
     # jointed: none of its decompositions, stored or new, is all-disjointed
