@@ -338,6 +338,26 @@ def compose(n: int, items) -> Composed:
 def describe(items, inputs) -> str:
     out, i = [], 0
     for it in items:
-        out.append(it.describe(inputs[i : i + it.width]))
+        parts = _describe_parts(it)
+        if parts is None:
+            out.append(it.describe(inputs[i : i + it.width]))
+        else:
+            out.append(parts[0] + "".join(str(inputs[i + w]) + parts[w + 1] for w in range(it.width)))
         i += it.width
     return "; ".join(out)
+
+
+@lru_cache(maxsize=4096)
+def _describe_parts(it: Item) -> tuple[str, ...] | None:
+    """it.describe split around its inputs, which are all that differs between its uses (None if
+    a mark is not found once, in order: then describe formats it each time)."""
+    marks = [f"\0{w}\0" for w in range(it.width)]
+    rest, parts = it.describe(marks), []
+    for m in marks:
+        head, sep, rest = rest.partition(m)
+        if not sep or any(x in head for x in marks):
+            return None
+        parts.append(head)
+    if any(x in rest for x in marks):
+        return None
+    return tuple(parts + [rest])

@@ -687,6 +687,11 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
     return Candidate("ok", canon.key, len(st.links), comp, canon)
 
 
+@lru_cache(maxsize=4096)
+def _item_json(it: Item) -> dict:
+    return item_to_json(it)
+
+
 def decomposition_json(comp: Composed, canon: Canonical) -> dict:
     lm = canon.link_map
     mtls = []
@@ -695,7 +700,7 @@ def decomposition_json(comp: Composed, canon: Canonical) -> dict:
         ins = [lm[comp.columns[col + w].input] for w in range(it.width)]
         ends = [comp.columns[col + w].end for w in range(it.width)]
         col += it.width
-        d = item_to_json(it)
+        d = dict(_item_json(it))  # (its lists are shared, never changed)
         d["inputs"] = ins
         d["ends"] = ends
         d["placements"] = [

@@ -106,3 +106,17 @@ def test_vanishing_gain_denominator_falls_back_to_exact_rationals(monkeypatch):
         assert got.status == "ok" and got.key == want.key
         checked += 1
     assert checked >= 3
+
+
+@pytest.mark.parametrize("n,budget,units", [(2, 7, "extended"), (3, 9, "extended"), (4, 11, "published")])
+def test_cached_describe_parts_format_as_the_item_does(n, budget, units):
+    """describe() fills each item's cached text around its inputs: the same text as the item's
+    own describe, for every item and inputs of any width."""
+    seen = 0
+    for info in E._items(n, budget, units, "any"):
+        it = info.item
+        assert C._describe_parts(it) is not None
+        for ins in ([1] * it.width, list(range(7, 7 + it.width)), list(range(123, 123 + it.width))):
+            assert C.describe([it, it], ins + ins) == it.describe(ins) + "; " + it.describe(ins)
+        seen += 1
+    assert seen > 100
