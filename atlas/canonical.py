@@ -136,6 +136,55 @@ def analyse(grm: GRM) -> Structure:
     return Structure(grm, parent, plabel, cdepth, groups, tuple(circuits))
 
 
+def analyse_composed(grm: GRM) -> Structure:
+    """analyse() for a GRM that atlas.compose built, whose turning pairs are already the canonical
+    stars: each link pivots on the root of its axis group. The checks that construction does not
+    make certain are kept (a spanning tree in star form, the primary chain, the inputs on the base,
+    every gear pair's circuit); where one fails, analyse() names the fault."""
+    base = grm.base
+    parent: dict = {}
+    plabel: dict = {}
+    roots: dict = {}
+    members: dict = {}
+    for u, v, lab in grm.turning_pairs:
+        if v in parent or roots.setdefault(lab, u) != u:
+            return analyse(grm)
+        parent[v] = u
+        plabel[v] = lab
+        members.setdefault(lab, []).append(v)
+    depth = {base: 0}
+    for v in parent:
+        path = []
+        while v not in depth:
+            path.append(v)
+            v = parent.get(v)
+            if v is None or len(path) > len(parent):  # not reached from the base, or a cycle
+                return analyse(grm)
+        d = depth[v]
+        for w in reversed(path):
+            d += 1
+            depth[w] = d
+    if len(depth) > MAX_LINKS or len(grm.gear_pairs) != len(depth) - 1 - grm.dof:
+        return analyse(grm)
+    prim = grm.primary
+    if any(parent.get(prim[i]) != prim[i - 1] for i in range(1, len(prim))):
+        return analyse(grm)
+    inputs = grm.inputs
+    if len(inputs) != grm.dof or len(set(inputs)) != len(inputs) or any(parent.get(v) != base for v in inputs):
+        return analyse(grm)
+    # (a star's root is one edge nearer the base than its members: build_tree's root, the nearest)
+    groups = {lab: (roots[lab], tuple(sorted(vs))) for lab, vs in members.items()}
+    seen = set()
+    circuits = []
+    for j, k in grm.gear_pairs:
+        pair = (j, k) if j < k else (k, j)
+        if j == k or pair in seen or j not in depth or k not in depth:
+            return analyse(grm)
+        seen.add(pair)
+        circuits.append(_circuit(j, k, parent, plabel, depth, None))
+    return Structure(grm, parent, plabel, depth, groups, tuple(circuits))
+
+
 def build_tree(base, links, turning_pairs):
     """Spanning-tree and contiguity checks, then the canonical re-hanging.
 

@@ -24,7 +24,7 @@ from typing import Callable, Iterable, Iterator, Sequence
 
 
 from . import units as catalogue
-from .canonical import Canonical, analyse, canonicalize
+from .canonical import Canonical, analyse_composed, canonicalize
 from .compose import Composed, Disjointed, Item, Jointed, compose, describe, item_to_json
 from .exprs import ratio_name, sample_value
 from .kinematics import det_mod, sample_mod, tsai_mod_rows, tsai_numeric
@@ -657,7 +657,7 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
         return Candidate("singular")
     t0 = _clock() if times is not None else 0.0
     comp = compose(n, items)
-    st = analyse(comp.grm)
+    st = analyse_composed(comp.grm)
     gears = comp.grm.gear_pairs  # = the circuits' order
     # Exact arithmetic modulo a 61-bit prime at a pseudo-random point: agreement there is
     # agreement of the rational functions except with probability ~1e-18 (tests check exactly).

@@ -120,3 +120,40 @@ def test_cached_describe_parts_format_as_the_item_does(n, budget, units):
             assert C.describe([it, it], ins + ins) == it.describe(ins) + "; " + it.describe(ins)
         seen += 1
     assert seen > 100
+
+
+@pytest.mark.parametrize("n,links", [(2, 9), (3, 11), (4, 13)])
+def test_structure_of_a_composition_equals_analyse(n, links):
+    """analyse_composed reads the canonical stars compose() builds: the same Structure as the
+    full analysis (tree, re-hanging, depths, groups, circuits), on every candidate."""
+    from atlas.canonical import analyse_composed
+
+    seen = 0
+    for items in _candidates(n, links):
+        g = C.compose(n, items).grm
+        assert analyse_composed(g) == analyse(g)
+        seen += 1
+    assert seen > 100
+
+
+def test_structure_of_a_graph_not_in_star_form_is_analysed_in_full():
+    """A GRM not as compose() builds it (a pivot that is not its axis's root; a cycle; a link
+    the base does not reach) gets analyse()'s result or its error, never a shortcut."""
+    from atlas.canonical import analyse_composed
+    from atlas.model import GRMError
+
+    g = GRM((0, 1, 2), (1, 3), ((0, 1, "a"), (1, 2, "b"), (0, 3, "a")), ((3, 2),))
+    assert analyse_composed(g) == analyse(g)
+    # link 4 pivots on 3 about 'a', the axis whose root is the base: re-hung on the base
+    g = GRM((0, 1, 2), (1, 3), ((0, 1, "a"), (1, 2, "b"), (0, 3, "a"), (3, 4, "a")), ((3, 4),))
+    with pytest.raises(GRMError) as e1:
+        analyse(g)
+    with pytest.raises(GRMError) as e2:
+        analyse_composed(g)
+    assert str(e1.value) == str(e2.value)
+    g = GRM((0, 1, 2), (1, 3), ((0, 1, "a"), (1, 2, "b"), (0, 3, "a"), (4, 5, "c")), ((3, 2), (4, 5)))
+    with pytest.raises(GRMError) as e1:
+        analyse(g)
+    with pytest.raises(GRMError) as e2:
+        analyse_composed(g)
+    assert str(e1.value) == str(e2.value)
