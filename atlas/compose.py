@@ -7,7 +7,7 @@ groups are then hung as stars on their member nearest the base (the canonical fo
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 from .exprs import ratio
@@ -134,6 +134,8 @@ class Composed:
     grm: GRM
     placements: tuple[tuple[Placement, ...], ...]  # per item, in chain order
     columns: tuple[Column, ...]
+    # (parent, axis, depth, groups) of the stars finish() hung: atlas.canonical.analyse_composed
+    tree: tuple | None = field(default=None, compare=False, repr=False)
 
 
 class _Builder:
@@ -203,6 +205,10 @@ class _Builder:
         return out, inp, x
 
     def finish(self, inputs) -> GRM:
+        return self.finish_tree(inputs)[0]
+
+    def finish_tree(self, inputs) -> tuple[GRM, tuple]:
+        """The GRM, and the stars as (parent, axis, depth, groups) in analyse()'s terms."""
         # Union of coaxial groups, hung as stars on the member nearest the base.
         groups: dict[str, set[int]] = {}
         for a, b, lab in self.edges:
@@ -221,23 +227,31 @@ class _Builder:
                 else:
                     m.append(lab)
         thin = []  # (pivot, link, axis)
-        seen_links, seen_groups = {0}, set()
+        parent, axis, depth, stars = {}, {}, {0: 0}, {}
+        seen_groups = set()
         queue = [0]
         for u in queue:  # breadth first: the queue grows while it is walked
+            du = depth[u] + 1
             for lab in member_of.get(u, ()):
                 if lab in seen_groups:
                     continue
                 seen_groups.add(lab)
+                others = []
                 for v in sorted(groups[lab]):
                     if v == u:
                         continue
-                    if v in seen_links:
+                    if v in depth:
                         raise GRMError(f"composition closes a loop of turning pairs at link {v}")
-                    seen_links.add(v)
+                    depth[v] = du
+                    parent[v] = u
+                    axis[v] = lab
+                    others.append(v)
                     thin.append((u, v, lab))
                     queue.append(v)
+                stars[lab] = (u, tuple(others))
         thin.sort()
-        return GRM(tuple(range(self.n + 1)), tuple(inputs), tuple(thin), tuple(self.gears))
+        grm = GRM(tuple(range(self.n + 1)), tuple(inputs), tuple(thin), tuple(self.gears))
+        return grm, (parent, axis, depth, stars)
 
 
 @lru_cache(maxsize=None)
@@ -331,8 +345,8 @@ def compose(n: int, items) -> Composed:
         off += t.new_links
         aoff += t.new_axes
     b.next_link, b.next_axis = n + 1 + off, aoff
-    grm = b.finish(inputs)
-    return Composed(n, tuple(items), grm, tuple(placements), tuple(columns))
+    grm, tree = b.finish_tree(inputs)
+    return Composed(n, tuple(items), grm, tuple(placements), tuple(columns), tree)
 
 
 def describe(items, inputs) -> str:

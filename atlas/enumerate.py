@@ -657,7 +657,7 @@ def evaluate_candidate(n: int, items: Sequence[Item], supports: Sequence[int], s
         return Candidate("singular")
     t0 = _clock() if times is not None else 0.0
     comp = compose(n, items)
-    st = analyse_composed(comp.grm)
+    st = analyse_composed(comp.grm, comp.tree)
     gears = comp.grm.gear_pairs  # = the circuits' order
     # Exact arithmetic modulo a 61-bit prime at a pseudo-random point: agreement there is
     # agreement of the rational functions except with probability ~1e-18 (tests check exactly).

@@ -124,14 +124,17 @@ def test_cached_describe_parts_format_as_the_item_does(n, budget, units):
 
 @pytest.mark.parametrize("n,links", [(2, 9), (3, 11), (4, 13)])
 def test_structure_of_a_composition_equals_analyse(n, links):
-    """analyse_composed reads the canonical stars compose() builds: the same Structure as the
+    """analyse_composed takes the canonical stars compose() builds: the same Structure as the
     full analysis (tree, re-hanging, depths, groups, circuits), on every candidate."""
     from atlas.canonical import analyse_composed
 
     seen = 0
     for items in _candidates(n, links):
-        g = C.compose(n, items).grm
-        assert analyse_composed(g) == analyse(g)
+        comp = C.compose(n, items)
+        g = comp.grm
+        full = analyse(g)
+        assert analyse_composed(g) == full  # the stars read from the turning pairs
+        assert analyse_composed(g, comp.tree) == full  # the stars as compose hung them
         seen += 1
     assert seen > 100
 
