@@ -22,11 +22,13 @@ from functools import lru_cache
 from math import comb
 from typing import Callable, Iterable, Iterator, Sequence
 
+import orjson
 
 from . import units as catalogue
 from .canonical import Canonical, analyse_composed, canonicalize
 from .compose import Composed, Disjointed, Item, Jointed, compose, describe, item_to_json
 from .exprs import ratio_name, sample_value
+from .jsontext import record_dumps
 from .kinematics import det_mod, sample_mod, tsai_mod_rows, tsai_numeric
 from .model import GRMError
 from .runtime import fewer_collections
@@ -726,6 +728,18 @@ class GRMRecord:
     jump_over: list[dict] = field(default_factory=list)
     entry_classes: list[list[str]] | None = field(default=None, compare=False)
 
+    def __reduce__(self):
+        # A worker's records reach the main process pickled. pickle memoises every dict, list and
+        # string of them: at 3 DOF up to 14 links that was 0.9 CPU s to dump and 0.5 to load,
+        # much of --jobs 2's overhead. As one orjson text they dump ~3x faster. orjson refuses
+        # non-string keys and integers beyond 64 bits (then plain pickling); the records hold no
+        # tuples (orjson would make lists of them: tests compare records and their types).
+        fields = [self.key, self.dof, self.links, self.graph, self.structure_matrix, self.decompositions, self.jump_over, self.entry_classes]
+        try:
+            return (_record_from_json, (orjson.dumps(fields),))
+        except TypeError:
+            return (GRMRecord, tuple(fields))
+
     @property
     def gear_pairs(self) -> int:
         return len(self.graph["gear_pairs"])
@@ -770,6 +784,48 @@ class GRMRecord:
     @classmethod
     def from_json(cls, d: dict) -> "GRMRecord":
         return cls(d["key"], d["dof"], d["links"], d["graph"], d["structure_matrix"], d["decompositions"], d.get("jump_over", []))
+
+
+def _record_from_json(blob: bytes) -> GRMRecord:
+    return GRMRecord(*orjson.loads(blob))
+
+
+@dataclass
+class PackedRecord:
+    """A record as the store writes it: its JSON values already as text (atlas.jsontext), and
+    what the store derives from them. A worker sends these to the main process: strings pickle
+    at the speed of a copy, where a record's dicts and lists cost more to pickle and unpickle
+    than to compute (issue 12, --jobs 2)."""
+
+    key: str
+    dof: int
+    links: int
+    gear_pairs: int
+    jump_over_capable: bool
+    pattern: str
+    graph: str  # JSON text
+    structure_matrix: list[list[str]]
+    entry_classes: list[list[str]] | None
+    decompositions: list[tuple[str, bool, str]]  # (text, all_disjointed, JSON text), in order
+    units: list[str]  # of its decompositions, in order of first use
+    jump_over: list[tuple[int, int, str]]  # (joint, input, JSON text), in order
+
+    @property
+    def jointed(self) -> bool:
+        return not any(ad for _t, ad, _d in self.decompositions)
+
+
+def pack_record(rec: GRMRecord) -> PackedRecord:
+    units: dict = {}
+    for d in rec.decompositions:
+        for m in d["mtls"]:
+            for p in m["placements"]:
+                units.setdefault(p["unit"], None)
+    return PackedRecord(
+        rec.key, rec.dof, rec.links, rec.gear_pairs, rec.jump_over_capable, rec.pattern, record_dumps(rec.graph),
+        rec.structure_matrix, rec.entry_classes, [(d["text"], d["all_disjointed"], record_dumps(d)) for d in rec.decompositions],
+        list(units), [(j["joint"], j["input"], record_dumps(j)) for j in rec.jump_over],
+    )
 
 
 def canonical_rename(comp: Composed, canon: Canonical) -> dict:
@@ -919,13 +975,17 @@ def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> lis
     return Generator(n, _items(n, budget, units, jointed), budget).partition(count)
 
 
-def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True):
+def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True, pack: bool = False):
     """Process the shard_index-th of shard_count disjoint parts of the candidate stream (sets of
     prefixes of balanced subtree sizes: no shard walks another's part).
 
-    Returns (records by key, stats); records hold every decomposition seen in this shard."""
+    Returns (records by key, stats); records hold every decomposition seen in this shard, as
+    PackedRecords with ``pack``."""
     with fewer_collections():
-        return _run_shard(params, n, shard_index, shard_count, with_jump_over)
+        recs, st = _run_shard(params, n, shard_index, shard_count, with_jump_over)
+        if pack:
+            recs = {k: pack_record(r) for k, r in recs.items()}
+        return recs, st
 
 
 def _run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool):
@@ -1002,8 +1062,8 @@ def merge(parts: Iterable[tuple[dict, Stats]]) -> tuple[list[GRMRecord], Stats]:
     return out, total
 
 
-def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jump_over: bool = True) -> list[tuple]:
-    """Independent shard tasks: (params, dof, shard index, shard count, with_jump_over)."""
+def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jump_over: bool = True, pack: bool = False) -> list[tuple]:
+    """Independent shard tasks: (params, dof, shard index, shard count, with_jump_over, pack)."""
     # 8 per worker: the parts are equal in multisets, not in work (their candidates differ by up
     # to ~25% at 3 DOF), so the last part's wait, while the other workers idle, must be short
     k = shards or max(8, 8 * jobs)
@@ -1011,7 +1071,7 @@ def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jum
     for n in params.dofs:
         if params.max_links - (n + 1) < 0:
             continue
-        out += [(params, n, s, k, with_jump_over) for s in range(k)]
+        out += [(params, n, s, k, with_jump_over, pack) for s in range(k)]
     return out
 
 

@@ -17,6 +17,8 @@ import sympy
 
 from .exprs import symbol
 
+_ZERO = Fraction(0)
+
 Mono = tuple  # ((name, exp), ...) sorted by name
 Poly = tuple  # ((mono, coeff), ...) normalised, sorted
 
@@ -48,9 +50,9 @@ class FR:
     __slots__ = ("c", "f")
 
     def __init__(self, c: Fraction, f: dict | None = None):
-        self.c = Fraction(c)
+        self.c = c if type(c) is Fraction else Fraction(c)
         self.f = f or {}
-        if self.c == 0:
+        if not self.c:
             self.f = {}
 
     # -- construction
@@ -81,8 +83,9 @@ class FR:
     def __mul__(self, other) -> "FR":
         if not isinstance(other, FR):
             other = FR.const(other)
-        if self.c == 0 or other.c == 0:
-            return FR(Fraction(0))
+        a, b = self.c, other.c
+        if not a or not b:
+            return FR(_ZERO)
         f = dict(self.f)
         for k, e in other.f.items():
             v = f.get(k, 0) + e
@@ -90,7 +93,9 @@ class FR:
                 f[k] = v
             else:
                 f.pop(k, None)
-        return FR(self.c * other.c, f)
+        out = FR.__new__(FR)  # (a product of non-zero coefficients: no zero to clear)
+        out.c, out.f = (a if b == 1 else b if a == 1 else a * b), f
+        return out
 
     __rmul__ = __mul__
 

@@ -7,7 +7,7 @@ import pytest
 import sympy
 
 from atlas.canonical import analyse, canonicalize, networkx_encoding
-from atlas.enumerate import Stats, enumerate_grms
+from atlas.enumerate import GRMRecord, Stats, enumerate_grms
 from atlas.exprs import parse
 from atlas.kinematics import tsai_matrix
 from atlas.model import GRM, load_example
@@ -154,3 +154,32 @@ def test_atlas_on_derived_units():
     assert pub < keys
     new = [r for r in der if r.key not in pub]
     assert new and all("JU-d1" in r.unit_names for r in new)
+
+
+def _shape(o):
+    """The value with its container types: equal only if equal and built of the same types."""
+    if isinstance(o, dict):
+        return ("dict", sorted((k, _shape(v)) for k, v in o.items()))
+    if isinstance(o, (list, tuple)):
+        return (type(o).__name__, [_shape(v) for v in o])
+    return (type(o).__name__, o)
+
+
+def test_records_pickle_through_one_json_text_unchanged():
+    """Workers send records pickled as one orjson text (GRMRecord.__reduce__): every field comes
+    back equal and of the same types (lists stay lists, no tuple becomes a list), the entry
+    classes too; a record orjson cannot encode pickles field by field."""
+    import pickle
+
+    recs = enumerate_grms(3, 11) + enumerate_grms(2, 8, units="extended")
+    for r in recs:
+        blob = pickle.dumps(r)
+        back = pickle.loads(blob)
+        assert b"orjson" not in blob and b"_record_from_json" in blob
+        assert back == r and back.entry_classes == r.entry_classes
+        for a, b in ((r.graph, back.graph), (r.structure_matrix, back.structure_matrix), (r.decompositions, back.decompositions),
+                     (r.jump_over, back.jump_over), (r.entry_classes, back.entry_classes)):
+            assert _shape(a) == _shape(b)
+    odd = GRMRecord("k", 1, 2, {2: "int key"}, [["x"]], [], [{"big": 2**70}])
+    back = pickle.loads(pickle.dumps(odd))
+    assert back == odd and list(back.graph) == [2]

@@ -628,7 +628,7 @@ def test_finish_run_waits_only_its_timeout(tmp_path):
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as hst  # noqa: E402
 
-from atlas.store.db import dumps, record_dumps  # noqa: E402
+from atlas.jsontext import dumps, record_dumps  # noqa: E402
 
 _json_values = hst.recursive(
     hst.none() | hst.booleans() | hst.integers(min_value=-(2**70), max_value=2**70) | hst.text(),
@@ -655,3 +655,31 @@ def test_record_dumps_on_enumerated_records():
     for rec in enumerate_grms(3, 10) + enumerate_grms(2, 8, units="extended"):
         for obj in [rec.graph, *rec.decompositions, *rec.jump_over]:
             assert record_dumps(obj) == dumps(obj)
+
+
+def test_packed_records_from_workers_store_the_same_rows(tmp_path):
+    """The shards' PackedRecords (JSON already as text, as workers send them) write exactly the
+    rows that the GRMRecords write, table by table, and a packed record pickles back equal."""
+    import pickle
+
+    from atlas.enumerate import Params, PackedRecord, pack_record, run_shard, tasks_for
+
+    params = Params((3,), 11)
+    plain, packed = [], []
+    for t in tasks_for(params, 1, 4):
+        plain += sorted(run_shard(*t[:5], pack=False)[0].values(), key=lambda r: r.key)
+        packed += sorted(run_shard(*t[:5], pack=True)[0].values(), key=lambda r: r.key)
+    assert packed and all(isinstance(p, PackedRecord) for p in packed)
+    assert [pack_record(r) for r in plain] == packed
+    assert pickle.loads(pickle.dumps(packed)) == packed
+    dbs = []
+    for name, recs in (("plain.sqlite", plain), ("packed.sqlite", packed)):
+        store = open_store(str(tmp_path / name), create=True)
+        A.add_records(store, recs)
+        store.close()
+        dbs.append(tmp_path / name)
+    for table, cols in (("grms", "key, dof, links, gear_pairs, jointed, jump_over, pattern, graph"),
+                        ("matrix_entries", "grm_id, row, col, expr, cls"), ("decompositions", "grm_id, digest, text, all_disjointed, data"),
+                        ("grm_units", "grm_id, unit"), ("jump_overs", "grm_id, ordinal, joint, input, data")):
+        rows = [sql(db, f"SELECT {cols} FROM {table} ORDER BY rowid") for db in dbs]
+        assert rows[0] and rows[0] == rows[1], table

@@ -370,7 +370,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
         for k in ("IU", "TU", "JU"):
             names += unit_names(unit_set, k)
         A.sync_units(store, names)
-        tasks = tasks_for(params, jobs, shards)
+        # workers send the store's rows as text (PackedRecord); --jointed only merges records first
+        tasks = tasks_for(params, jobs, shards, pack=params.jointed != "only")
         with fewer_collections(), progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
             held = []
             parts = iter_parts(tasks, jobs, scheduler)

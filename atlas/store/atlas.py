@@ -16,7 +16,7 @@ from sqlalchemy.orm import selectinload
 from ..lazy import lazy_attr, lazy_module
 from ..model import GRM, GRMError
 from ..runtime import fewer_collections
-from .db import Store, dumps, record_dumps, versions
+from .db import Store, dumps, versions
 from .models import DecompositionRow, EntryRow, GRMRow, GRMUnitRow, JumpOverRow, Run, UnitRow
 
 # imported at first use: `grm-atlas counts` needs none of these (the store and SQLAlchemy only)
@@ -24,6 +24,8 @@ sympy = lazy_module("sympy")
 catalogue = lazy_module("atlas.units")
 analyse, canonicalize = lazy_attr("atlas.canonical", "analyse"), lazy_attr("atlas.canonical", "canonicalize")
 GRMRecord = lazy_attr("atlas.enumerate", "GRMRecord")
+enumerate_mod = lazy_module("atlas.enumerate")  # (PackedRecord, for isinstance)
+pack_record = lazy_attr("atlas.enumerate", "pack_record")
 parse, ratio_name = lazy_attr("atlas.exprs", "parse"), lazy_attr("atlas.exprs", "ratio_name")
 sample_value = lazy_attr("atlas.exprs", "sample_value")
 tsai_numeric = lazy_attr("atlas.kinematics", "tsai_numeric")
@@ -130,11 +132,11 @@ def _digest(d: dict) -> str:
     return hashlib.sha256(dumps(d).encode()).hexdigest()[:32]
 
 
-def _new_row(rec: GRMRecord, run_id: int | None) -> dict:
+def _new_row(rec: PackedRecord, run_id: int | None) -> dict:
     """The grms row of a record not yet stored (its id comes from the database)."""
     return {
         "key": rec.key, "dof": rec.dof, "links": rec.links, "gear_pairs": rec.gear_pairs, "jointed": rec.jointed,
-        "jump_over": rec.jump_over_capable, "pattern": rec.pattern, "graph": record_dumps(rec.graph), "run_id": run_id,
+        "jump_over": rec.jump_over_capable, "pattern": rec.pattern, "graph": rec.graph, "run_id": run_id,
     }
 
 
@@ -143,7 +145,7 @@ class _Prepared:
     """A record turned into row values before its write transaction opens, so that the
     transaction (and the time it holds the write lock) is only the database work."""
 
-    rec: GRMRecord
+    rec: PackedRecord
     decs: list[tuple[str, dict]]  # (digest, row values) in the record's order, one per digest
     units: list[str]  # units of its decompositions, in order of first use
     row: dict | None = None  # grms values, for a record that turns out to be new
@@ -151,18 +153,16 @@ class _Prepared:
     jump_overs: list[dict] | None = None
 
 
-def _prepare(rec: GRMRecord) -> _Prepared:
-    decs, seen, units = [], set(), {}
-    for d in rec.decompositions:
-        data = record_dumps(d)
+def _prepare(rec: GRMRecord | PackedRecord) -> _Prepared:
+    if not isinstance(rec, enumerate_mod.PackedRecord):
+        rec = pack_record(rec)
+    decs, seen = [], set()
+    for text, all_disjointed, data in rec.decompositions:
         dg = hashlib.sha256(data.encode()).hexdigest()[:32]  # _digest, without dumping twice
         if dg not in seen:
             seen.add(dg)
-            decs.append((dg, {"digest": dg, "text": d["text"], "all_disjointed": d["all_disjointed"], "data": data}))
-        for m in d["mtls"]:
-            for p in m["placements"]:
-                units.setdefault(p["unit"], None)
-    return _Prepared(rec, decs, list(units))
+            decs.append((dg, {"digest": dg, "text": text, "all_disjointed": all_disjointed, "data": data}))
+    return _Prepared(rec, decs, rec.units)
 
 
 def _fill_new(p: _Prepared, run_id: int | None) -> None:
@@ -176,7 +176,7 @@ def _fill_new(p: _Prepared, run_id: int | None) -> None:
         for r, (rowtxt, rowcls) in enumerate(zip(rec.structure_matrix, classes), 1)
         for c, (t, k) in enumerate(zip(rowtxt, rowcls))
     ]
-    p.jump_overs = [{"ordinal": i, "joint": j["joint"], "input": j["input"], "data": record_dumps(j)} for i, j in enumerate(rec.jump_over)]
+    p.jump_overs = [{"ordinal": i, "joint": joint, "input": inp, "data": data} for i, (joint, inp, data) in enumerate(rec.jump_over)]
 
 
 def _chunks(seq: list, n: int = 400):
@@ -299,8 +299,8 @@ class WriteReport:
     decompositions_added: int = 0
 
 
-def add_records(store: Store, records: Iterable[GRMRecord], run_id: int | None = None, report: WriteReport | None = None) -> WriteReport:
-    """Insert records in batched transactions (at most BATCH records each); a key already stored
+def add_records(store: Store, records: Iterable[GRMRecord | PackedRecord], run_id: int | None = None, report: WriteReport | None = None) -> WriteReport:
+    """Insert records (GRMRecords, or PackedRecords as the enumerator's workers send them) in batched transactions (at most BATCH records each); a key already stored
     only gains missing decompositions. A kill between batches leaves every committed batch whole,
     and SIGINT / SIGTERM wait for the transaction in progress to end (Store.session)."""
     rep = report or WriteReport()

@@ -1,19 +1,18 @@
 """Opening the atlas database: URL resolution, schema version, migrations, sessions."""
 from __future__ import annotations
 
-import json
 import os
 import signal
 import threading
 from contextlib import contextmanager
 from pathlib import Path
 
-import orjson
 from sqlalchemy import create_engine, event, inspect, select
 from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import DBAPIError, OperationalError, SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
+from ..jsontext import dumps  # noqa: F401 (the store's JSON text; atlas.store.db.dumps for its users)
 from ..model import GRMError
 from . import migrations
 from .models import Meta
@@ -328,21 +327,3 @@ def versions() -> dict:
 
     out["python"] = platform.python_version()
     return out
-
-
-def dumps(obj) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"))
-
-
-def record_dumps(obj) -> str:
-    """dumps(obj) for the JSON of an enumerated record (graph, decomposition, jump-over: strings,
-    string keys, integers, booleans, null, no floats), the same text about 8 times faster
-    (orjson: a third of the write time was json's encoder). orjson writes other characters than
-    ASCII as they are where json escapes them, refuses non-string keys and integers beyond 64
-    bits, and prints floats its own way: the first two fall back to json here; the enumerator
-    makes no floats."""
-    try:
-        b = orjson.dumps(obj, option=orjson.OPT_SORT_KEYS)
-    except TypeError:  # (orjson.JSONEncodeError is a TypeError)
-        return dumps(obj)
-    return b.decode() if b.isascii() else dumps(obj)
