@@ -507,37 +507,44 @@ def canonicalize(st: Structure) -> Canonical:
     new = {v: i for i, v in enumerate(g.primary)}
     # Secondary links: inputs first (by canonical rank), then a breadth-first walk over gear and
     # thin edges among secondary links, neighbours in canonical rank order.
-    secondary = [v for v in links if v not in new]
-    nbrs: dict[int, set[int]] = {v: set() for v in secondary}
+    # (the walk runs on canonical ranks, so that neighbours sort as plain integers)
+    by_rank = {rank[v]: v for v in links if v not in new}
+    nbrs: dict[int, set[int]] = {r: set() for r in by_rank}
     for c in st.circuits:
-        if c.j in nbrs and c.k in nbrs:
-            nbrs[c.j].add(c.k)
-            nbrs[c.k].add(c.j)
+        a, b = rank[c.j], rank[c.k]
+        if a in nbrs and b in nbrs:
+            nbrs[a].add(b)
+            nbrs[b].add(a)
     for v, u in st.parent.items():
-        if v in nbrs and u in nbrs:
-            nbrs[v].add(u)
-            nbrs[u].add(v)
-    start = sorted((v for v in secondary if roles[v] == ROLE_SEC_INPUT), key=rank.__getitem__)
-    rest = sorted(secondary, key=rank.__getitem__)
+        a, b = rank[v], rank[u]
+        if a in nbrs and b in nbrs:
+            nbrs[a].add(b)
+            nbrs[b].add(a)
+    rest = sorted(by_rank)
+    start = [r for r in rest if roles[by_rank[r]] == ROLE_SEC_INPUT]
     nxt = n + 1
     dq = deque()
+    done: set[int] = set()
     for seed in start:
-        new[seed] = nxt
+        new[by_rank[seed]] = nxt
         nxt += 1
+        done.add(seed)
         dq.append(seed)
     for seed in [None] + rest:
         if seed is not None:
-            if seed in new:
+            if seed in done:
                 continue
-            new[seed] = nxt
+            new[by_rank[seed]] = nxt
             nxt += 1
+            done.add(seed)
             dq.append(seed)
         while dq:
             u = dq.popleft()
-            for w in sorted(nbrs[u], key=rank.__getitem__):
-                if w not in new:
-                    new[w] = nxt
+            for w in sorted(nbrs[u]):
+                if w not in done:
+                    new[by_rank[w]] = nxt
                     nxt += 1
+                    done.add(w)
                     dq.append(w)
     # Axes: primary axes a.. in joint order, then the others by their first canonical turning pair.
     label_map = {}
