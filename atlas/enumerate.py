@@ -1051,18 +1051,23 @@ def iter_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None) 
             yield run_shard(*t)
         return
     ctx = mp.get_context("fork" if hasattr(os, "fork") else "spawn")
-    pool = ctx.Pool(jobs)
+    pool = None
     try:
+        # inside the try: an exception raised as the pool is made (a signal handler's, on the
+        # line after) must still terminate it
+        pool = ctx.Pool(jobs)
         yield from _bounded_unordered(pool, tasks, 2 * jobs)
         # all results are in: let the workers exit on their sentinels. Pool.terminate() (what
         # `with Pool()` does) can hang here for good: it races the sentinels against SIGTERM
         # (CPython issues #78178, #96995); seen about once in 12 `--jobs 2` runs on a loaded machine
         pool.close()
     except BaseException:
-        pool.terminate()  # an error, Ctrl-C, SIGTERM or the consumer stopping early
+        if pool is not None:
+            pool.terminate()  # an error, Ctrl-C, SIGTERM or the consumer stopping early
         raise
     finally:
-        pool.join()
+        if pool is not None:
+            pool.join()
 
 
 def enumerate_grms(

@@ -235,3 +235,40 @@ def test_random_interrupts(tmp_path, reference, run_length):
     assert outcomes["forcibly"] <= total // 10, outcomes  # the orderly stop is the rule
     assert set(by_kind) == {(j, s) for j in (1, 2) for s in ("SIGINT", "SIGTERM")}, by_kind
     print(f"\n{total} interrupts {by_kind}, outcomes {outcomes}, slowest exit {worst:.2f} s, {checked} atlases verified and completed")
+
+
+# `grm-atlas ...` that sends itself SIGINT as the worker pool starts (its workers forked, its
+# threads not yet started), and says on stderr when the pool is terminated
+CTRL_C_AS_THE_POOL_STARTS = """
+import os, signal, sys
+import multiprocessing.pool as P
+from atlas.cli.main import main
+
+repopulate, terminate = P.Pool._repopulate_pool, P.Pool.terminate
+
+def _repopulate_pool(self):
+    out = repopulate(self)
+    os.kill(os.getpid(), signal.SIGINT)
+    return out
+
+def _terminate(self):
+    sys.stderr.write("pool terminated\\n")
+    return terminate(self)
+
+P.Pool._repopulate_pool, P.Pool.terminate = _repopulate_pool, _terminate
+sys.argv[:] = ["grm-atlas", *sys.argv[1:]]
+main()
+"""
+
+
+def test_ctrl_c_as_the_pool_starts_terminates_the_pool(tmp_path):
+    """The handler's exception must not come out of Pool.__init__ (where it waits for the
+    threads it starts) nor on the line after it, outside the try that terminates the pool: a pool
+    nobody terminates forks new workers, from its own thread, for the ones killed at the end."""
+    db = tmp_path / "a.sqlite"
+    r = subprocess.run([sys.executable, "-c", CTRL_C_AS_THE_POOL_STARTS, *ARGS, "--jobs", "2", "--db", str(db), "--quiet"],
+                       cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 130, r.stderr[-3000:]
+    assert "pool terminated" in r.stderr and "run the same command again" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and r.stdout == ""
+    assert _runs(db) == [(1, "interrupted")]

@@ -149,8 +149,15 @@ def _safe(frame) -> bool:
     mod = frame.f_globals.get("__name__", "")
     if mod.startswith("atlas."):
         return True
-    # the main thread waiting for a worker's result (Pool.imap_unordered, Dask's as_completed)
-    return mod == "threading" and code.co_name == "wait"
+    # the main thread waiting for a worker's result (Pool.imap_unordered, Dask's as_completed),
+    # not for a thread that multiprocessing starts: raised in Pool.__init__, the exception leaves
+    # a pool that nobody terminates, whose own thread forks new workers for the ones killed
+    if mod != "threading" or code.co_name != "wait":
+        return False
+    f = frame.f_back
+    while f is not None and f.f_globals.get("__name__", "") == "threading":
+        f = f.f_back
+    return f is None or not f.f_globals.get("__name__", "").startswith("multiprocessing")
 
 
 def _before_fork():
