@@ -268,7 +268,69 @@ def test_ctrl_c_as_the_pool_starts_terminates_the_pool(tmp_path):
     db = tmp_path / "a.sqlite"
     r = subprocess.run([sys.executable, "-c", CTRL_C_AS_THE_POOL_STARTS, *ARGS, "--jobs", "2", "--db", str(db), "--quiet"],
                        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
+    assert "pool terminated" in r.stderr, r.stderr
+    _assert_interrupted(r, db)
+
+
+# `grm-atlas ...` whose shards after the first two never end (the workers wait in them), that
+# sends itself SIGTERM as it writes the first shard, and in which, while the run is marked
+# interrupted (the command ignores SIGTERM and SIGINT meanwhile), a worker dies: the pool's own
+# thread forks another
+CRASH_AS_THE_RUN_IS_MARKED = """
+import multiprocessing, os, signal, sys, time
+import atlas.enumerate as E
+from atlas.cli.main import main
+from atlas.store import atlas as A
+
+shard, add, finish = E.run_shard, A.add_records, A.finish_run
+
+def run_shard(params, dof, s, *a):
+    if s >= 2:
+        open(f"in-a-shard.{os.getpid()}", "w").close()  # (in the current directory)
+        time.sleep(600)
+    return shard(params, dof, s, *a)
+
+def add_records(*a, **k):
+    os.kill(os.getpid(), signal.SIGTERM)  # the pool is running, its results not all in
+    return add(*a, **k)
+
+def finish_run(store, run_id, status, *a, **k):
+    if status == "interrupted":
+        old = {p.pid for p in multiprocessing.active_children()}
+        t = time.monotonic()
+        # a worker in a shard (the one waiting for a task holds the task queue's lock)
+        while not (waiting := [p for p in sorted(old) if os.path.exists(f"in-a-shard.{p}")]) and time.monotonic() - t < 10:
+            time.sleep(0.001)
+        os.kill(waiting[0], signal.SIGKILL)
+        # its replacement, once it has taken a task (its at-fork hooks have run)
+        while not (new := [p.pid for p in multiprocessing.active_children() if p.pid not in old and os.path.exists(f"in-a-shard.{p.pid}")]) \\
+                and time.monotonic() - t < 10:
+            time.sleep(0.001)
+        with open(f"/proc/{new[0]}/status") as f:
+            ignored = int(next(ln for ln in f if ln.startswith("SigIgn:")).split()[1], 16)
+        sys.stderr.write(f"the replacement ignores SIGTERM: {bool(ignored >> (signal.SIGTERM - 1) & 1)}\\n")
+    return finish(store, run_id, status, *a, **k)
+
+E.run_shard, A.add_records, A.finish_run = run_shard, add_records, finish_run
+sys.argv[:] = ["grm-atlas", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_forked_while_the_run_is_marked_obeys_the_pools_sigterm(tmp_path):
+    """Forked while the main process ignores SIGTERM, the worker must not inherit that: the
+    pool's terminate() would wait for it for ever (the watchdog then ends the process forcibly)."""
+    db = tmp_path / "a.sqlite"
+    r = subprocess.run([sys.executable, "-c", CRASH_AS_THE_RUN_IS_MARKED, *ARGS, "--jobs", "2", "--db", str(db), "--quiet"],
+                       cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
+    assert "the replacement ignores SIGTERM: False" in r.stderr, r.stderr[-3000:]
+    _assert_interrupted(r, db)
+
+
+def _assert_interrupted(r, db):
+    """Exit 130 and the run marked interrupted (or, stopped forcibly by the watchdog on a loaded
+    machine, left `running` for the next run to mark)."""
     assert r.returncode == 130, r.stderr[-3000:]
-    assert "pool terminated" in r.stderr and "run the same command again" in r.stderr, r.stderr
-    assert "Traceback" not in r.stderr and r.stdout == ""
-    assert _runs(db) == [(1, "interrupted")]
+    assert "run the same command again" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert r.stdout == "" and _runs(db) == [(1, "running" if "forcibly" in r.stderr else "interrupted")], r.stderr

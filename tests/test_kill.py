@@ -11,6 +11,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 import pytest
 
@@ -165,3 +166,187 @@ def test_module_and_console_script_entry_points(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1
     assert not any(tmp_path.iterdir())
+
+
+# ------------------------------------------------------------------ no process outlives the main one
+# A process that the main process of `enumerate` forked must end with it, however it ends and
+# whichever of its threads forked it: an orphan holds the output pipes open (a caller waiting for
+# them waits for ever) and, a pool worker, waits for a task for ever. Read from Linux's /proc.
+
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+GONE_WITHIN = 2.0  # seconds from the main process's death to the last of its processes'
+
+
+def _stat(pid) -> tuple[str, str] | None:
+    """(state, start time) of a process, None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except FileNotFoundError:
+        return None
+    return fields[0], fields[19]
+
+
+def children(pid) -> dict[int, str]:
+    """The live children of a process: pid -> start time (which tells a reused pid apart)."""
+    out = {}
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except FileNotFoundError:
+        return out
+    for t in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{t}/children") as f:
+                pids = [int(x) for x in f.read().split()]
+        except FileNotFoundError:
+            continue
+        for c in pids:
+            st = _stat(c)
+            if st is not None and st[0] != "Z":
+                out[c] = st[1]
+    return out
+
+
+def alive(procs: dict[int, str]) -> list[int]:
+    """Those of the processes that still run (a zombie has ended)."""
+    out = []
+    for pid, started in procs.items():
+        st = _stat(pid)
+        if st is not None and st[0] != "Z" and st[1] == started:
+            out.append(pid)
+    return out
+
+
+def wait_until(cond, timeout, what):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.005)
+    pytest.fail(f"not within {timeout} s: {what}")
+
+
+@contextmanager
+def main_process(args, tmp_path):
+    """`python ARGS` (stdout discarded, stderr to tmp_path/err), SIGKILLed on the way out."""
+    with open(tmp_path / "err", "w") as err:
+        p = subprocess.Popen([sys.executable, *map(str, args)], cwd=tmp_path, env=_env(),
+                             stdout=subprocess.DEVNULL, stderr=err)
+        try:
+            yield p
+        finally:
+            p.kill()
+            p.wait(timeout=30)
+
+
+def kill_main_and_assert_all_gone(p, procs: dict[int, str]) -> None:
+    """SIGKILL the main process; each of `procs` must end within GONE_WITHIN seconds of it."""
+    try:
+        p.kill()
+        p.wait(timeout=30)
+        deadline = time.monotonic() + GONE_WITHIN
+        while alive(procs) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        left = alive(procs)
+        assert not left, f"{len(left)} of {len(procs)} processes outlived the killed main process by {GONE_WITHIN} s"
+    finally:
+        for pid in alive(procs):  # never leave one behind, even when the test fails
+            os.kill(pid, signal.SIGKILL)
+
+
+ENUMERATE_JOBS2 = ["-m", "atlas.cli", *ARGS, "--jobs", "2", "--quiet"]
+
+
+def wait_for_workers(p, n=2) -> dict[int, str]:
+    def ready():
+        if p.poll() is not None:
+            pytest.fail(f"the enumeration ended (status {p.returncode}) before its workers were seen")
+        ch = children(p.pid)
+        return ch if len(ch) >= n else None
+
+    return wait_until(ready, 90, f"{n} worker processes")
+
+
+@linux_only
+def test_sigkill_of_the_main_process_ends_its_workers(tmp_path):
+    with main_process([*ENUMERATE_JOBS2, "--db", tmp_path / "a.sqlite"], tmp_path) as p:
+        kill_main_and_assert_all_gone(p, wait_for_workers(p))
+
+
+def _idle_worker(workers: dict[int, str], timeout=0.5) -> int:
+    """A worker waiting for a task (it holds the task queue's lock meanwhile), if one is seen
+    within the timeout, else any worker."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for pid in workers:
+            try:
+                with open(f"/proc/{pid}/wchan") as f:
+                    if "pipe_read" in f.read():
+                        return pid
+            except OSError:
+                pass
+        time.sleep(0.002)
+    return next(iter(workers))
+
+
+@linux_only
+def test_a_worker_that_the_pool_forks_from_its_own_thread_ends_with_the_main_process(tmp_path):
+    """A worker killed mid-run is replaced by the pool's own thread (no death signal from the
+    kernel: that follows the forking thread). Killed while it waited for a task, it leaves the
+    task queue's lock held, and the replacement waits on it for ever unless it ends by itself."""
+    with main_process([*ENUMERATE_JOBS2, "--db", tmp_path / "b.sqlite"], tmp_path) as p:
+        first = wait_for_workers(p)
+        os.kill(_idle_worker(first), signal.SIGKILL)
+        new = wait_until(lambda: {c: s for c, s in children(p.pid).items() if c not in first}, 30, "a replacement worker")
+        kill_main_and_assert_all_gone(p, {**first, **new})
+
+
+# `grm-atlas ...` whose main process, after its first write, forks from a thread other than the
+# main one a process that would sleep for 10 minutes, and writes the child's pid to argv[1]
+FORK_FROM_A_THREAD = """
+import os, sys, threading, time
+from atlas.cli.main import main
+from atlas.store import atlas as A
+
+add, forked = A.add_records, []
+
+def add_records(*a, **k):
+    out = add(*a, **k)
+    if not forked:
+        def fork():
+            pid = os.fork()
+            if pid == 0:
+                time.sleep(600)
+                os._exit(0)
+            forked.append(pid)
+        t = threading.Thread(target=fork)
+        t.start()
+        t.join()
+        with open(pid_file + ".part", "w") as f:
+            f.write(str(forked[0]))
+        os.replace(pid_file + ".part", pid_file)
+    return out
+
+A.add_records = add_records
+pid_file = sys.argv[1]
+sys.argv[:] = ["grm-atlas", *sys.argv[2:]]
+main()
+"""
+
+
+@linux_only
+def test_a_process_forked_by_another_thread_ends_with_the_main_process(tmp_path):
+    pid_file = tmp_path / "child.pid"
+    args = ["-c", FORK_FROM_A_THREAD, pid_file, *ENUMERATE_JOBS2[2:], "--db", tmp_path / "c.sqlite"]
+    with main_process(args, tmp_path) as p:
+        def forked():
+            if p.poll() is not None:
+                pytest.fail(f"the enumeration ended (status {p.returncode}) before it forked: "
+                            f"{(tmp_path / 'err').read_text()[-2000:]}")
+            return pid_file.exists()
+
+        wait_until(forked, 90, "the fork from a thread")
+        procs = children(p.pid)  # the pool's workers and the thread's child
+        assert int(pid_file.read_text()) in procs, procs
+        kill_main_and_assert_all_gone(p, procs)

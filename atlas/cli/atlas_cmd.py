@@ -164,12 +164,26 @@ def _before_fork():
     if os.getpid() == _MAIN_PID:
         import threading
 
-        _PARENT.clear()
-        if threading.current_thread() is threading.main_thread():
-            _PARENT.append((os.getpid(), _prctl()))
+        # the death signal follows the forking thread: only for forks from the main thread (the
+        # pool's own thread, which also forks workers, ends before them)
+        prctl = _prctl() if threading.current_thread() is threading.main_thread() else None
+        line = _LIFELINE[0] if _LIFELINE and _LIFELINE[0][0] == os.getpid() else None
+        _FORK[threading.get_ident()] = (os.getpid(), prctl, line)
 
 
-_PARENT: list = []  # (pid, prctl) of the main process forking from its main thread
+def _after_fork_in_parent():
+    if _FORK:
+        import threading
+
+        _FORK.pop(threading.get_ident(), None)
+
+
+# by forking thread (two threads of the main process may fork at once): (pid, prctl or None,
+# lifeline) of the main process while it forks
+_FORK: dict = {}
+_LIFELINE: list = []  # (pid, read fd, write fd) of the main process's lifeline pipe
+# a process forked by the main process checks this often that the main process is still its parent
+LIFELINE_POLL = 0.5
 _DONE: list = []  # the run marked done by this process's enumerate, once it is
 AFTER_DONE = "grm-atlas: interrupted after the run had finished; the atlas is complete for it"
 
@@ -238,31 +252,76 @@ def _start_watchdog():
 
 
 def _after_fork_in_child():
-    """A worker process forked while enumerate runs gets SIGTERM's default action and ignores
-    SIGINT. A Python-level handler in a pool worker can lose the signal (it arrives just before
-    the worker blocks on the task queue's lock, and the handler never runs), and Pool.terminate()
-    then waits for that worker for ever."""
-    if _PARENT:
-        # a worker forked by the main thread dies with the main process, however that ends (a
-        # signal between the fork and the pool's bookkeeping can leave it untracked, an
-        # orphan that holds the output pipes open and waits for a task for ever). Not for the
-        # pool's own thread's forks: the signal follows the thread, which ends before its workers
-        pid, prctl = _PARENT.pop()
+    """A process forked by the main process (by any of its threads) ends when the main process
+    ends (_follow_main; at once by PR_SET_PDEATHSIG if its main thread forked it). A worker
+    process forked while enumerate runs gets SIGTERM's default action and ignores SIGINT. A
+    Python-level handler in a pool worker can lose the signal (it arrives just before the worker
+    blocks on the task queue's lock, and the handler never runs), and Pool.terminate() then
+    waits for that worker for ever."""
+    import threading
+
+    fork = _FORK.pop(threading.get_ident(), None)  # the forking thread goes on in the child
+    _FORK.clear()
+    stopping = False
+    if fork is not None:
+        # a process forked by the main process dies with it, however that ends (SIGKILL
+        # included): else an orphan holds the output pipes open and waits for a task for ever,
+        # e.g. a worker that the pool's thread forked for one the watchdog killed, blocked on
+        # the task queue's lock that the killed one held
+        pid, prctl, line = fork
+        _LIFELINE.clear()
+        if line is not None:
+            os.close(line[2])  # the main process must be the only holder of the write end
         if prctl is not None:
-            prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
-            if os.getppid() != pid:  # the main process is already gone
-                os._exit(1)
+            prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG: at once, from the kernel
+        if os.getppid() != pid:  # the main process is already gone
+            os._exit(1)
+        _follow_main(pid, line[1] if line is not None else None)
+        stopping = bool(_STOP)
     try:
-        if signal.getsignal(signal.SIGTERM) is _on_term:
+        term = signal.getsignal(signal.SIGTERM)
+        # forked while the main process stops (SIGTERM ignored there): Pool.terminate() sends it
+        if term is _on_term or term is _after_done or (stopping and term == signal.SIG_IGN):
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        if signal.getsignal(signal.SIGINT) is _on_int:
+        if signal.getsignal(signal.SIGINT) in (_on_int, _after_done):
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the main process stops the workers
     except (ValueError, OSError):  # pragma: no cover
         pass
 
 
+def _lifeline():
+    """The main process's lifeline pipe, made once per process before it forks. Nothing is ever
+    written to it, and each forked process closes its copy of the write end at once, so the read
+    end reaches end-of-file the moment the main process ends, however it ends."""
+    if not _LIFELINE or _LIFELINE[0][0] != os.getpid():
+        _LIFELINE.clear()
+        r, w = os.pipe()
+        _LIFELINE.append((os.getpid(), r, w))
+
+
+def _follow_main(pid: int, fd: int | None) -> None:
+    """In a process that the main process forked (from any of its threads): a thread that
+    ends this process when the main process has ended (the lifeline pipe's end-of-file, or a new
+    parent: the pipe alone misses it if a process forked without these hooks holds the write
+    end). It waits in poll(): no CPU in between."""
+    import _thread
+    import select
+
+    def watch():
+        p = select.poll()
+        if fd is not None:
+            p.register(fd, select.POLLIN)
+        while True:
+            if p.poll(LIFELINE_POLL * 1000) or os.getppid() != pid:
+                os._exit(1)
+
+    # a bare thread: threading's start() would wait until it runs, a delay for each new worker
+    # on a loaded machine (and nothing waits for it at exit)
+    _thread.start_new_thread(watch, ())
+
+
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(before=_before_fork, after_in_child=_after_fork_in_child)
+    os.register_at_fork(before=_before_fork, after_in_parent=_after_fork_in_parent, after_in_child=_after_fork_in_child)
 
 
 def _set_signal(signum, handler):
@@ -280,7 +339,8 @@ def _on_int(signum, frame):
 
 
 # code where a raise would be dropped (at-fork hooks, the watchdog's thread)
-_UNSAFE = {f.__code__ for f in (_before_fork, _after_fork_in_child, _prctl, _kill_children, _start_watchdog, _restore_in_child)}
+_UNSAFE = {f.__code__ for f in (_before_fork, _after_fork_in_parent, _after_fork_in_child, _prctl, _lifeline, _follow_main, _kill_children,
+                                 _start_watchdog, _restore_in_child)}
 
 
 def _owns_process() -> bool:
@@ -359,8 +419,9 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
     _MAIN_PID = os.getpid()
-    for state in (_STOP, _RAISED, _PARENT, _DONE):
+    for state in (_STOP, _RAISED, _FORK, _DONE):
         state.clear()
+    _lifeline()  # before the first fork
     # installed before the database is opened: from here on a signal always ends in exit 130
     old_term = _set_signal(signal.SIGTERM, _on_term)
     old_int = _set_signal(signal.SIGINT, _on_int)
