@@ -115,16 +115,20 @@ class FR:
             return other
         if other.c == 0:
             return self
-        # factor out what both share, add the rest with sympy, factor the sum
+        # factor out what both share, add the rest (cached per pair), factor the sum
+        sf, of = self.f, other.f
         common = {}
-        for k, e in self.f.items():
-            if k in other.f:
-                m = min(e, other.f[k]) if e > 0 and other.f[k] > 0 else max(e, other.f[k]) if e < 0 and other.f[k] < 0 else 0
+        for k, e in sf.items():
+            oe = of.get(k)
+            if oe is not None:
+                m = min(e, oe) if e > 0 and oe > 0 else max(e, oe) if e < 0 and oe < 0 else 0
                 if m:
                     common[k] = m
-        g = FR(Fraction(1), common)
-        a, b = self * g ** -1, other * g ** -1
-        return g * _add_cached(a.key(), b.key())
+        if common:  # self / g and other / g, g the common part (coefficient 1)
+            sf = {k: v - common.get(k, 0) for k, v in sf.items() if v != common.get(k, 0)}
+            of = {k: v - common.get(k, 0) for k, v in of.items() if v != common.get(k, 0)}
+        out = _add_cached((self.c, tuple(sorted(sf.items()))), (other.c, tuple(sorted(of.items()))))
+        return FR(Fraction(1), common) * out if common else out
 
     __radd__ = __add__
 

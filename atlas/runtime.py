@@ -31,3 +31,17 @@ def fewer_collections():
         gc.set_threshold(*old)
         gc.unfreeze()
         _GC_DEPTH[0] = 0
+
+
+@contextmanager
+def process_collections():
+    """For a whole short-lived process (the CLI's entry point): the collector's passes seldom from
+    the start, and what is alive at the end frozen out of the interpreter's final collection. The
+    imports (sympy, SQLAlchemy) and an enumeration's caches are long-lived objects without cycles
+    that each pass sweeps again: measured on 3 DOF up to 13 links, 0.4 CPU s of collector
+    passes, 0.1 s of them during the imports and 0.08 s right after the enumeration."""
+    gc.set_threshold(50_000, 50, 100)
+    try:
+        yield
+    finally:
+        gc.freeze()

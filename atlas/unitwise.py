@@ -153,16 +153,28 @@ def unitwise_factored(comp: Composed, rename: dict):
     return _matrix(comp, _fr_gains(rename), FR.const(1), FR.const(0))
 
 
-def _fr_gains(rename: dict):
+@lru_cache(maxsize=None)
+def _unit_fr_plans(unit_name: str):
+    """The unit's gain entries as rename plans, with its gear pairs (local ratio name, j, k)."""
     from .exprs import ratio_name
 
+    return [g.rename_plan() for g in _unit_fr(unit_name)], [(ratio_name(j, k), j, k) for j, k in get(unit_name).gears]
+
+
+def _fr_gains(rename: dict):
+    from .exprs import ratio_name
+    from .ratfun import FR
+
+    by_plan = FR.rename_by_plan
+
     def gains(pl):
-        u = get(pl.unit)
-        m = pl.mapping()
+        plans, gears = _unit_fr_plans(pl.unit)
+        m = dict(pl.links)
         local = {}
-        for j, k in u.gears:
-            local[ratio_name(j, k)] = rename.get(ratio_name(m[j], m[k]), (ratio_name(m[j], m[k]), False))
-        return [g.rename(local) for g in _unit_fr(pl.unit)]
+        for nm, j, k in gears:
+            g = ratio_name(m[j], m[k])
+            local[nm] = rename.get(g, (g, False))
+        return [by_plan(p, local) for p in plans]
 
     return gains
 

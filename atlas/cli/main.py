@@ -114,7 +114,10 @@ def cli():
 
 
 def main():  # console-script entry point
-    cli()
+    from ..runtime import process_collections
+
+    with process_collections():
+        cli()
 
 
 def register(module_names):
