@@ -211,11 +211,14 @@ def test_random_interrupts(tmp_path, reference, run_length):
             assert rc == 130, (case, rc, err[-3000:])
             assert took <= LIMIT, (case, f"exit {took:.2f} s after the signal", err[-2000:])
             assert c.out == "", (case, c.out)  # no summary: the command did not report success
-            assert status == "interrupted", (case, status, err)
-            assert "run the same command again" in err, (case, err)
             # the watchdog's path (the orderly stop took longer than STOP_DEADLINE, e.g. while a
-            # loaded machine forks the pool) keeps the same guarantees, checked above and below
-            outcomes["forcibly" if "forcibly" in err else "interrupted"] += 1
+            # loaded machine forks the pool) keeps the same guarantees, checked above and below,
+            # but may end before the run is marked: it stays `running` (the documented fallback;
+            # the next enumerate on the database completes it, checked below). It must stay rare.
+            forcibly = "stopped forcibly" in err
+            assert status == "interrupted" or (forcibly and status == "running"), (case, status, err)
+            assert "run the same command again" in err, (case, err)
+            outcomes["forcibly" if forcibly else "interrupted"] += 1
             worst = max(worst, took)
             assert c.whole == [], (case, c.whole)
         for db in dbs:
