@@ -136,21 +136,16 @@ def analyse(grm: GRM) -> Structure:
     return Structure(grm, parent, plabel, cdepth, groups, tuple(circuits))
 
 
-def analyse_composed(grm: GRM, tree: tuple | None = None) -> Structure:
+def analyse_composed(grm: GRM, tree: tuple) -> Structure:
     """analyse() for a GRM that atlas.compose built, whose turning pairs are already the canonical
     stars: each link pivots on the root of its axis group (``tree``: the stars as compose's
-    finish_tree gives them, else read from the turning pairs). The checks that construction does
-    not make certain are kept (a spanning tree in star form, the primary chain, the inputs on the
-    base, every gear pair's circuit); where one fails, analyse() names the fault."""
+    finish_tree gives them, (parent, axis, depth, groups)). The checks that construction does not
+    make certain are kept (the primary chain, the inputs on the base, the link and gear counts,
+    every gear pair's circuit); where one fails, analyse() names the fault."""
     base = grm.base
-    if tree is not None:
-        parent, plabel, depth, groups = tree
-        if len(parent) != len(grm.turning_pairs):  # a link reached twice (compose refuses that)
-            return analyse(grm)
-    else:
-        parent, plabel, depth, groups = _stars(grm)
-        if parent is None:
-            return analyse(grm)
+    parent, plabel, depth, groups = tree
+    if len(parent) != len(grm.turning_pairs):  # a link reached twice (compose refuses that)
+        return analyse(grm)
     if len(depth) > MAX_LINKS or len(grm.gear_pairs) != len(depth) - 1 - grm.dof:
         return analyse(grm)
     prim = grm.primary
@@ -168,35 +163,6 @@ def analyse_composed(grm: GRM, tree: tuple | None = None) -> Structure:
         seen.add(pair)
         circuits.append(_circuit(j, k, parent, plabel, depth, None))
     return Structure(grm, parent, plabel, depth, groups, tuple(circuits))
-
-
-def _stars(grm: GRM):
-    """(parent, axis, depth, groups) of turning pairs in star form, or Nones if they are not
-    (a link with two pivots, an axis with two roots, a link the base does not reach, a cycle).
-    A star's root is one edge nearer the base than its members: build_tree's root, the nearest."""
-    parent: dict = {}
-    plabel: dict = {}
-    roots: dict = {}
-    members: dict = {}
-    for u, v, lab in grm.turning_pairs:
-        if v in parent or roots.setdefault(lab, u) != u:
-            return None, None, None, None
-        parent[v] = u
-        plabel[v] = lab
-        members.setdefault(lab, []).append(v)
-    depth = {grm.base: 0}
-    for v in parent:
-        path = []
-        while v not in depth:
-            path.append(v)
-            v = parent.get(v)
-            if v is None or len(path) > len(parent):
-                return None, None, None, None
-        d = depth[v]
-        for w in reversed(path):
-            d += 1
-            depth[w] = d
-    return parent, plabel, depth, {lab: (roots[lab], tuple(sorted(vs))) for lab, vs in members.items()}
 
 
 def build_tree(base, links, turning_pairs):

@@ -204,15 +204,10 @@ def _item_plans(n: int, item):
     return links, pairs, [[x.rename_plan() for x in col] for col in lcols]
 
 
-def unitwise_factored_cached(comp: Composed, rename: dict):
-    """unitwise_factored(comp, rename) from each item's cached columns, renamed: equal rational
-    functions, and the factored form is unique, so the entries (and their text) are identical."""
-    return unitwise_cells_cached(comp, rename)[0]
-
-
 def unitwise_cells_cached(comp: Composed, rename: dict):
-    """(entries, texts, classes) of A, each n x n: unitwise_factored_cached's entries with their
-    FR.text() and FR.klass().
+    """(entries, texts, classes) of A, each n x n: unitwise_factored(comp, rename) from each
+    item's cached columns, renamed (equal rational functions, and the factored form is unique, so
+    the entries and their text are identical), with their FR.text() and FR.klass().
 
     An item placed in a composition gets the same unit placements as alone, only with other link
     numbers; the placements give the link correspondence. An item renamed to the same names

@@ -131,32 +131,37 @@ def test_structure_of_a_composition_equals_analyse(n, links):
     seen = 0
     for items in _candidates(n, links):
         comp = C.compose(n, items)
-        g = comp.grm
-        full = analyse(g)
-        assert analyse_composed(g) == full  # the stars read from the turning pairs
-        assert analyse_composed(g, comp.tree) == full  # the stars as compose hung them
+        assert analyse_composed(comp.grm, comp.tree) == analyse(comp.grm)
         seen += 1
     assert seen > 100
 
 
-def test_structure_of_a_graph_not_in_star_form_is_analysed_in_full():
-    """A GRM not as compose() builds it (a pivot that is not its axis's root; a cycle; a link
-    the base does not reach) gets analyse()'s result or its error, never a shortcut."""
+def _built(n, edges, gears, inputs):
+    """A GRM and its stars as the composition's builder hangs them, from any turning pairs."""
+    b = C._Builder(n)
+    b.edges += edges
+    b.gears += gears
+    return b.finish_tree(inputs)
+
+
+def test_structure_where_construction_does_not_make_it_valid_is_analysed_in_full():
+    """What the builder's stars do not make certain (an input not on the base, a gear pair
+    without a transfer vertex) gets analyse()'s result or its own error, never a shortcut."""
     from atlas.canonical import analyse_composed
     from atlas.model import GRMError
 
-    g = GRM((0, 1, 2), (1, 3), ((0, 1, "a"), (1, 2, "b"), (0, 3, "a")), ((3, 2),))
-    assert analyse_composed(g) == analyse(g)
-    # link 4 pivots on 3 about 'a', the axis whose root is the base: re-hung on the base
-    g = GRM((0, 1, 2), (1, 3), ((0, 1, "a"), (1, 2, "b"), (0, 3, "a"), (3, 4, "a")), ((3, 4),))
-    with pytest.raises(GRMError) as e1:
-        analyse(g)
-    with pytest.raises(GRMError) as e2:
-        analyse_composed(g)
-    assert str(e1.value) == str(e2.value)
-    g = GRM((0, 1, 2), (1, 3), ((0, 1, "a"), (1, 2, "b"), (0, 3, "a"), (4, 5, "c")), ((3, 2), (4, 5)))
-    with pytest.raises(GRMError) as e1:
-        analyse(g)
-    with pytest.raises(GRMError) as e2:
-        analyse_composed(g)
-    assert str(e1.value) == str(e2.value)
+    items = next(it for it in _candidates(2, 8) if len(it) == 2)
+    g0 = C.compose(2, items).grm
+    edges, gears, inputs = list(g0.turning_pairs), list(g0.gear_pairs), list(g0.inputs)
+    g, tree = _built(2, edges, gears, inputs)
+    assert analyse_composed(g, tree) == analyse(g0)  # rebuilt as it was: the same structure
+    cases = [
+        _built(2, edges, gears, [inputs[0], 2]),  # link 2 pivots on link 1, not on the base
+        _built(2, edges, [(0, 1)] + gears[1:], inputs),  # links 0 and 1 are coaxial: no transfer vertex
+    ]
+    for g, tree in cases:
+        with pytest.raises(GRMError) as full:
+            analyse(g)
+        with pytest.raises(GRMError) as short:
+            analyse_composed(g, tree)
+        assert str(short.value) == str(full.value)
