@@ -972,7 +972,21 @@ def pruned_cuts(n: int, budget: int, items: Sequence[ItemInfo], units: str, join
 
 @lru_cache(maxsize=8)
 def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> list[list[tuple[int, ...]]]:
-    return Generator(n, _items(n, budget, units, jointed), budget).partition(count)
+    """The ``count`` shard parts, the last ``count // 4`` of them half the size of the others.
+
+    Tasks are handed out in order, and the last ones run while other workers may have nothing
+    left to do: short last tasks keep that wait short. (Parts equal in multisets are not equal in
+    work: their candidates differ by up to ~25% at 3 DOF.) The stream is split into 2 x count -
+    count // 4 parts of equal size, and the first ones are taken two by two."""
+    half = count // 4
+    fine = Generator(n, _items(n, budget, units, jointed), budget).partition(2 * count - half)
+    whole = count - half
+    out = [sorted(fine[2 * i] + fine[2 * i + 1], key=_piece_order) for i in range(whole)]
+    return out + fine[2 * whole :]
+
+
+def _piece_order(piece: tuple) -> tuple:  # as Generator.partition orders a part's pieces
+    return (piece[0], -1 if piece[1] is None else piece[1])
 
 
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True, pack: bool = False):
@@ -1063,10 +1077,9 @@ def merge(parts: Iterable[tuple[dict, Stats]]) -> tuple[list[GRMRecord], Stats]:
 
 
 def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jump_over: bool = True, pack: bool = False) -> list[tuple]:
-    """Independent shard tasks: (params, dof, shard index, shard count, with_jump_over, pack)."""
-    # 8 per worker: the parts are equal in multisets, not in work (their candidates differ by up
-    # to ~25% at 3 DOF), so the last part's wait, while the other workers idle, must be short
-    k = shards or max(8, 8 * jobs)
+    """Independent shard tasks: (params, dof, shard index, shard count, with_jump_over, pack);
+    ``shards`` per DOF, by default 8 for one job and 9 per job for more (see _partition)."""
+    k = shards or (8 if jobs <= 1 else 9 * jobs)
     out = []
     for n in params.dofs:
         if params.max_links - (n + 1) < 0:
@@ -1078,7 +1091,8 @@ def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jum
 def _bounded_unordered(pool, tasks: list[tuple], window: int) -> Iterator[tuple[dict, Stats]]:
     """pool.imap_unordered with at most ``window`` tasks submitted and not yet consumed: when the
     consumer (the database writes) is slower than the workers, finished shards do not pile up in
-    memory; the workers wait instead."""
+    memory; the workers wait instead. The first ``window`` are submitted at once, before the
+    first result is asked for."""
     import queue
 
     done: queue.SimpleQueue = queue.SimpleQueue()
@@ -1093,26 +1107,49 @@ def _bounded_unordered(pool, tasks: list[tuple], window: int) -> Iterator[tuple[
         pending += 1
         pool.apply_async(_run_shard_star, (t,), callback=lambda r: done.put((True, r)), error_callback=lambda e: done.put((False, e)))
 
+    def results():
+        nonlocal pending
+        while pending:
+            ok, r = done.get()
+            pending -= 1
+            if not ok:
+                raise r
+            submit()
+            yield r
+
     for _ in range(window):
         submit()
-    while pending:
-        ok, r = done.get()
-        pending -= 1
-        if not ok:
-            raise r
-        submit()
-        yield r
+    return results()
 
 
 def iter_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[dict, Stats]]:
     """Run shard tasks on local processes (or a Dask scheduler) and yield their results as they
     finish; the merged result does not depend on the order."""
+    return _parts(tasks, jobs, scheduler, primed=False)
+
+
+def start_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[dict, Stats]]:
+    """:func:`iter_parts` with its local worker processes started and their first tasks submitted
+    before it returns, so that the caller's own set-up (the CLI opens the store) overlaps their
+    work; close() it to stop them. With one job, or on Dask, nothing runs before the first result
+    is asked for."""
+    it = _parts(tasks, jobs, scheduler, primed=True)
+    next(it)  # up to the first submissions
+    return it
+
+
+def _parts(tasks: list[tuple], jobs: int, scheduler: str | None, primed: bool) -> Iterator:
+    # primed: one None first, yielded once the local pool has its first tasks
     if scheduler:
         from .distributed import run_on_dask
 
+        if primed:
+            yield None
         yield from run_on_dask(tasks, scheduler, run_shard)
         return
     if jobs <= 1 or len(tasks) <= 1:
+        if primed:
+            yield None
         for t in tasks:
             yield run_shard(*t)
         return
@@ -1122,7 +1159,10 @@ def iter_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None) 
         # inside the try: an exception raised as the pool is made (a signal handler's, on the
         # line after) must still terminate it
         pool = ctx.Pool(jobs)
-        yield from _bounded_unordered(pool, tasks, 2 * jobs)
+        results = _bounded_unordered(pool, tasks, 2 * jobs)
+        if primed:
+            yield None
+        yield from results
         # all results are in: let the workers exit on their sentinels. Pool.terminate() (what
         # `with Pool()` does) can hang here for good: it races the sentinels against SIGTERM
         # (CPython issues #78178, #96995); seen about once in 12 `--jobs 2` runs on a loaded machine

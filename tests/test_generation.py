@@ -13,12 +13,15 @@ from atlas.enumerate import (
     Params,
     _hall_ok,
     _item_sort,
+    _items,
+    _partition,
     evaluate_candidate,
     completion_table,
     item_levels,
     mtl_items,
     pruned_cuts,
     run_shard,
+    tasks_for,
 )
 
 CASES = [(2, 8), (3, 10), (4, 12)]
@@ -82,6 +85,37 @@ def test_parts_partition_the_stream(n, links, count):
         cut_s += g.cut_singular
     assert sorted(seen) == sorted(ref)
     assert (cut_r, cut_s) == (whole.cut_repeated_input, whole.cut_singular)
+
+
+@pytest.mark.parametrize("count", [1, 4, 8, 18, 27])
+def test_shard_parts_end_with_half_size_ones(count):
+    """The shard tasks partition the stream; the last count // 4 are about half the size of the
+    others (the tasks that may run while other workers have nothing left must be short)."""
+    n, links = 3, 12
+    budget = links - (n + 1)
+    items = _items(n, budget, "published", "any")
+    whole = Generator(n, items, budget)
+    ref = sorted(whole.subtree())
+    parts = _partition(n, budget, "published", "any", count)
+    assert len(parts) == count
+    sizes, seen = [], []
+    for part in parts:
+        g = Generator(n, items, budget)
+        got = [idx for piece in part for idx in g.subtree(*piece)]
+        sizes.append(len(got))
+        seen += got
+    assert sorted(seen) == ref
+    half = count // 4
+    if half:  # (parts are equal in all multisets counted ahead, so in kept ones only about)
+        full, short = sizes[: count - half], sizes[count - half :]
+        assert 0.3 <= (sum(short) / half) / (sum(full) / (count - half)) <= 0.7, sizes
+
+
+def test_default_shard_counts():
+    p = Params((2, 3), 10)
+    assert [(t[1], t[2], t[3]) for t in tasks_for(p, 1)] == [(n, k, 8) for n in (2, 3) for k in range(8)]
+    assert [(t[1], t[2], t[3]) for t in tasks_for(p, 2)] == [(n, k, 18) for n in (2, 3) for k in range(18)]
+    assert {t[3] for t in tasks_for(p, 2, 5)} == {5}
 
 
 def test_completions_match_brute_force_on_suffixes():

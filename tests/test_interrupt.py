@@ -272,7 +272,10 @@ def test_ctrl_c_as_the_pool_starts_terminates_the_pool(tmp_path):
     r = subprocess.run([sys.executable, "-c", CTRL_C_AS_THE_POOL_STARTS, *ARGS, "--jobs", "2", "--db", str(db), "--quiet"],
                        cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
     assert "pool terminated" in r.stderr, r.stderr
-    _assert_interrupted(r, db)
+    # the workers start before the store is opened: no run recorded yet, nothing written
+    assert r.returncode == 130 and r.stdout == "" and "Traceback" not in r.stderr, r.stderr[-3000:]
+    assert "interrupted before the run was recorded; no GRM was written" in r.stderr, r.stderr
+    assert _runs(db) == []
 
 
 # `grm-atlas ...` whose shards after the first two never end (the workers wait in them), that

@@ -350,3 +350,31 @@ def test_a_process_forked_by_another_thread_ends_with_the_main_process(tmp_path)
         procs = children(p.pid)  # the pool's workers and the thread's child
         assert int(pid_file.read_text()) in procs, procs
         kill_main_and_assert_all_gone(p, procs)
+
+
+def _processes_naming(text: str) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/cmdline", "rb") as f:
+                    if text.encode() in f.read():
+                        out.append(int(d))
+            except OSError:
+                pass
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_a_store_that_cannot_be_opened_after_the_workers_started_leaves_none(tmp_path):
+    """enumerate starts its workers before it opens the store: when the store then fails, the
+    one-line error and exit 2 are as before, nothing is written, and no worker outlives it."""
+    bad = tmp_path / "bad-store-for-workers.sqlite"
+    bad.write_text("not a database\n" * 50)
+    r = subprocess.run([sys.executable, "-m", "atlas.cli", "enumerate", "--dof", "3", "--max-links", "13", "--jobs", "2", "--db", str(bad)],
+                       env=_env(), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == "", r.stderr
+    assert r.stderr == f"grm-atlas: error: {bad} is not an SQLite database\n"
+    assert bad.read_text() == "not a database\n" * 50
+    time.sleep(0.2)
+    assert _processes_naming(str(bad)) == []

@@ -12,8 +12,13 @@ from ..model import GRMError
 from .common import MAX_LIMIT, bounded, emit_json
 from .output import Column, Schema, field, fields_option, format_option, n_of_m, write_records
 
-from ..store import atlas as A
-from ..store.db import _restore_in_child, describe_url, open_store
+from ..lazy import lazy_attr, lazy_module
+from ..store.signals import _restore_in_child
+
+# The store (SQLAlchemy) is imported when first used: enumerate starts its workers before that
+A = lazy_module("atlas.store.atlas")
+open_store = lazy_attr("atlas.store.db", "open_store")
+describe_url = lazy_attr("atlas.store.db", "describe_url")
 
 # The heavy modules (sympy, networkx, the enumerator) are imported inside the commands that use
 # them, so that `grm-atlas counts` loads the store only (atlas.cli.main loads commands lazily).
@@ -377,6 +382,8 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
         parts.close()  # a suspended local pool: terminate its workers now, not at exit
     if done:
         msg = AFTER_DONE
+    elif run_id is None:  # (the workers start before the store is opened)
+        msg = "grm-atlas: interrupted before the run was recorded; no GRM was written; run the same command again to complete it"
     elif marked:
         msg = "grm-atlas: interrupted; what was written is whole; run the same command again to complete it"
     else:
@@ -404,7 +411,7 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
 @click.option("--jobs", "-j", type=bounded(1, 256), default=1, show_default=True, help="Worker processes.")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="Run the shards on a Dask scheduler (tcp://host:port).")
 @click.option("--shards", type=bounded(1, 100000), default=None, metavar="K",
-              help="Shard tasks per DOF (default: max(8, 8 x jobs)); the atlas does not depend on it.")
+              help="Shard tasks per DOF (default: 8, or 9 x jobs; the last quarter half the size); the atlas does not depend on it.")
 @db_option
 @quiet_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
@@ -413,7 +420,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 
     SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
     interrupted; every transaction is whole, and running the same command again completes it."""
-    from ..enumerate import Params, Stats, iter_parts, merge, parse_dof, tasks_for, unit_names
+    from ..enumerate import Params, Stats, merge, parse_dof, start_parts, tasks_for, unit_names
     from ..runtime import fewer_collections
 
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
@@ -427,34 +434,37 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     old_int = _set_signal(signal.SIGINT, _on_int)
     store = run_id = parts = None
     stats = Stats()
-    report = A.WriteReport()
     keys: dict[str, tuple[int, int]] = {}
     t0 = time.perf_counter()
     status = "failed"
     try:
-        store = open_store(db, create=True)
-        run_id = A.start_run(store, "enumerate", params.to_json())
-        names = []
-        for k in ("IU", "TU", "JU"):
-            names += unit_names(unit_set, k)
-        A.sync_units(store, names)
-        # workers send the store's rows as text (PackedRecord); --jointed only merges records first
-        tasks = tasks_for(params, jobs, shards, pack=params.jointed != "only")
-        with fewer_collections(), progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
-            held = []
-            parts = iter_parts(tasks, jobs, scheduler)
-            for recs, st in parts:
-                stats.merge(st)
-                if params.jointed == "only":
-                    # a key is jointed only if no shard found an all-disjointed composition of it:
-                    # written once every shard is in
-                    held.append(recs)
-                else:
-                    for r in recs.values():
-                        keys.setdefault(r.key, (r.dof, r.links))
-                    A.add_records(store, sorted(recs.values(), key=lambda r: r.key), run_id, report)
-                bar.update(1)
-                _check_stop()
+        # the workers fork inside: they inherit its frozen heap, and their shards run nested in it
+        with fewer_collections():
+            names = []
+            for k in ("IU", "TU", "JU"):
+                names += unit_names(unit_set, k)
+            # workers send the store's rows as text (PackedRecord); --jointed only merges records first
+            tasks = tasks_for(params, jobs, shards, pack=params.jointed != "only")
+            # local workers start first: the store's import and set-up (~0.3 s) overlap their work
+            parts = start_parts(tasks, jobs, scheduler)
+            store = open_store(db, create=True)
+            report = A.WriteReport()
+            run_id = A.start_run(store, "enumerate", params.to_json())
+            A.sync_units(store, names)
+            with progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
+                held = []
+                for recs, st in parts:
+                    stats.merge(st)
+                    if params.jointed == "only":
+                        # a key is jointed only if no shard found an all-disjointed composition of it:
+                        # written once every shard is in
+                        held.append(recs)
+                    else:
+                        for r in recs.values():
+                            keys.setdefault(r.key, (r.dof, r.links))
+                        A.add_records(store, sorted(recs.values(), key=lambda r: r.key), run_id, report)
+                    bar.update(1)
+                    _check_stop()
         if held:
             recs_all, _ = merge((r, Stats(disjointed_keys=stats.disjointed_keys)) for r in held)
             for r in recs_all:
@@ -495,6 +505,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
         _end_interrupted(store, run_id, stats, parts, status == "done")
     finally:
         try:
+            if status == "failed" and parts is not None:
+                parts.close()  # workers started before an error (e.g. a database that cannot be opened)
             if not _STOP:  # after a stop signal they stay ignored until the process has exited
                 if status == "failed" and run_id is not None:
                     try:
