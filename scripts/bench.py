@@ -65,7 +65,9 @@ FULL = dict(
     dedup_sizes="1000,2000,5000",
     struct_sample=100,
     jobs_case="3:14",
-    repeat=2,
+    # best of 5 per --jobs setting, interleaved: on this shared 2-vCPU host the same run varies by
+    # 10-50% from one minute to the next, and the best is the least disturbed one
+    repeat=5,
     memory_shards=64,
     split_case="3:13",
     baseline_cases="3:12,3:13",
