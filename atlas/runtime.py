@@ -33,6 +33,12 @@ def fewer_collections():
         _GC_DEPTH[0] = 0
 
 
+def freeze_long_lived() -> None:
+    """Inside fewer_collections: what exists now (e.g. modules imported since it was entered)
+    joins what it froze, out of the collector's passes; its exit unfreezes all of it."""
+    gc.freeze()
+
+
 @contextmanager
 def process_collections():
     """For a whole short-lived process (the CLI's entry point): the collector's passes seldom from

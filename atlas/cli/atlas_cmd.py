@@ -421,7 +421,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
     interrupted; every transaction is whole, and running the same command again completes it."""
     from ..enumerate import Params, Stats, merge, parse_dof, start_parts, tasks_for, unit_names
-    from ..runtime import fewer_collections
+    from ..runtime import fewer_collections, freeze_long_lived
 
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
@@ -451,6 +451,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
             report = A.WriteReport()
             run_id = A.start_run(store, "enumerate", params.to_json())
             A.sync_units(store, names)
+            freeze_long_lived()  # the store's modules, imported inside fewer_collections
             with progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
                 held = []
                 for recs, st in parts:
