@@ -340,3 +340,36 @@ def _assert_interrupted(r, db):
     assert r.returncode == 130, r.stderr[-3000:]
     assert "run the same command again" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert r.stdout == "" and _runs(db) == [(1, "running" if "forcibly" in r.stderr else "interrupted")], r.stderr
+
+
+def test_a_deferred_stop_after_enumerate_returned_exits_130_without_a_traceback(capsys):
+    """A stop signal's raise can wait for a line of the project's own code (the handler defers
+    it out of library code) and land in the CLI group once enumerate has returned: exit 130 with
+    a one-line message, as any stop, never a traceback."""
+    import click
+
+    from atlas.cli import atlas_cmd
+    from atlas.cli.main import AtlasGroup
+
+    group = AtlasGroup("grm-atlas")
+
+    @group.command("late")
+    @click.option("--done", is_flag=True)
+    def late(done):
+        if done:
+            atlas_cmd._DONE.append(1)
+        raise atlas_cmd._Terminated()
+
+    try:
+        for done, msg in ((True, atlas_cmd.AFTER_DONE), (False, "grm-atlas: interrupted; run the same command again to complete it")):
+            with pytest.raises(SystemExit) as e:
+                group.main(["late", *(["--done"] if done else [])], prog_name="grm-atlas")
+            err = capsys.readouterr().err
+            assert e.value.code == 130 and err == msg + "\n", err
+            atlas_cmd._DONE.clear()
+    finally:
+        atlas_cmd._DONE.clear()
+    with pytest.raises(ValueError):  # other errors are not swallowed
+        bad = AtlasGroup("grm-atlas")
+        bad.command("bad")(lambda: (_ for _ in ()).throw(ValueError("x")))
+        bad.main(["bad"], prog_name="grm-atlas")

@@ -102,6 +102,14 @@ class AtlasGroup(click.Group):
             sys.exit(130)
         except BrokenPipeError:  # `grm-atlas list | head`
             sys.exit(0)
+        except Exception as exc:
+            # a stop signal whose raise waited for a line of the project's own code (atlas_cmd's
+            # _raise_for) may land here, once enumerate has returned: exit 130 as a stop does
+            cmd = sys.modules.get("atlas.cli.atlas_cmd")
+            if cmd is None or not isinstance(exc, cmd._Terminated):
+                raise
+            click.echo(cmd.AFTER_DONE if cmd.interrupted_after_done() else "grm-atlas: interrupted; run the same command again to complete it", err=True)
+            sys.exit(130)
         if not standalone_mode:
             return rv
         sys.exit(rv if isinstance(rv, int) else 0)
