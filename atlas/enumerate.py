@@ -617,7 +617,7 @@ class Generator:
             out[k].append(piece)
             heapq.heappush(heap, (load + size, k))
         for ps in out:
-            ps.sort(key=lambda p: (p[0], -1 if p[1] is None else p[1]))
+            ps.sort(key=_piece_order)
         return out
 
 
@@ -985,7 +985,7 @@ def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> lis
     return out + fine[2 * whole :]
 
 
-def _piece_order(piece: tuple) -> tuple:  # as Generator.partition orders a part's pieces
+def _piece_order(piece: tuple) -> tuple:  # the order in which a part's pieces are walked
     return (piece[0], -1 if piece[1] is None else piece[1])
 
 
@@ -1134,22 +1134,23 @@ def start_parts(tasks: list[tuple], jobs: int = 1, scheduler: str | None = None)
     work; close() it to stop them. With one job, or on Dask, nothing runs before the first result
     is asked for."""
     it = _parts(tasks, jobs, scheduler, primed=True)
-    next(it)  # up to the first submissions
+    if _local_pool(tasks, jobs, scheduler):
+        next(it)  # the pool's one None: up to the first submissions
     return it
 
 
+def _local_pool(tasks: list[tuple], jobs: int, scheduler: str | None) -> bool:
+    return not scheduler and jobs > 1 and len(tasks) > 1
+
+
 def _parts(tasks: list[tuple], jobs: int, scheduler: str | None, primed: bool) -> Iterator:
-    # primed: one None first, yielded once the local pool has its first tasks
+    # primed (a local pool only): one None first, yielded once the pool has its first tasks
     if scheduler:
         from .distributed import run_on_dask
 
-        if primed:
-            yield None
         yield from run_on_dask(tasks, scheduler, run_shard)
         return
-    if jobs <= 1 or len(tasks) <= 1:
-        if primed:
-            yield None
+    if not _local_pool(tasks, jobs, scheduler):
         for t in tasks:
             yield run_shard(*t)
         return

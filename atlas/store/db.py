@@ -14,6 +14,7 @@ from ..jsontext import dumps  # noqa: F401 (the store's JSON text; atlas.store.d
 from ..model import GRMError
 from . import migrations
 from .models import Meta
+from .signals import deferred_signals  # (apart: it must not import SQLAlchemy, see there)
 
 DEFAULT_PATH = Path("db") / "atlas.sqlite"
 ENV = "ATLAS_DB"
@@ -76,13 +77,6 @@ DRIVER_PACKAGES = {
     "MySQLdb": "mysqlclient",
     "pymysql": "PyMySQL",
 }
-
-
-# ------------------------------------------------------------------ signals and write transactions
-
-# deferred_signals lives in atlas.store.signals, which does not import SQLAlchemy: the CLI's
-# enumerate forks its workers before it imports the store
-from .signals import _HELD, _restore_in_child, deferred_signals  # noqa: E402,F401
 
 
 # SQLite waits this long for another writer's lock (busy timeout); a write may ask for less
