@@ -10,9 +10,10 @@ import re
 from fractions import Fraction
 from functools import lru_cache
 
-import sympy
-
+from .lazy import lazy_module
 from .model import GRMError
+
+sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
 
 def link_token(v) -> str:

@@ -35,12 +35,14 @@ from fractions import Fraction
 from functools import lru_cache
 from typing import Iterator, Mapping, Sequence
 
-import sympy
-
 from .exprs import canonical, parse_number, sample_value, symbol
 from .kinematics import det_numeric
+from .lazy import lazy_module
 from .model import GRMError
-from .ratfun import _poly_expr, _poly_names
+from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms
+from .ratfun import factor_text as _value_text
+
+sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
 WITNESS_SEEDS = tuple(range(1, 11))
 
@@ -595,28 +597,10 @@ def find_jump_overs_fast(cells, inputs: Sequence[int]) -> list[dict]:
     return out  # candidates run by column, then joint: already in find_jump_overs' order
 
 
-def _lex_lead_positive(poly, order_key) -> bool:
-    """Whether poly's leading coefficient in lex order is positive, the generators ordered by
-    order_key."""
-    order = sorted(_poly_names(poly), key=order_key)
-    return max(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order))[1] > 0
-
-
-def _negated(poly):
-    return tuple((m, -k) for m, k in poly)
-
-
 def _lex_signed(poly):
     """poly with the sign _normalise_sign gives it: the leading coefficient in lex order, the
     generators in natural order, made positive."""
     return poly if _lex_lead_positive(poly, _natural) else _negated(poly)
-
-
-def _printed_terms(poly):
-    """The terms in the order sympy's printer gives an Add of them: lex, descending, the
-    symbols in name order (so ``e_1_3*e_5_4 - e_1_3*e_6_5 + e_5_4``)."""
-    order = sorted(_poly_names(poly))
-    return sorted(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order), reverse=True)
 
 
 @lru_cache(maxsize=1 << 16)
@@ -645,71 +629,6 @@ def _side_text_fast(poly) -> str:
         s = 1 if c1 > 0 else -1
         return f"{mono_text(m1, s * c1)} != {mono_text(m2, -s * c2)}"
     return f"{_factor_text_fast(poly)} != 0"
-
-
-_GEN = re.compile(r"^(.*?)(\d*)$")
-
-
-def _sympy_gen_key(name: str):
-    """How sympy orders the generators of a polynomial it factors (polyutils._sort_gens: a
-    trailing number compares as a number)."""
-    stem, index = _GEN.match(name).groups()
-    return (stem, int(index) if index else 0)
-
-
-def _sympy_signed(fr):
-    """fr's coefficient and factors with each factor signed as sympy's factor() signs it: its
-    leading coefficient (lex, its generators in _sort_gens order) positive."""
-    c = fr.c
-    parts = []
-    for q, e in fr.f.items():
-        if not _lex_lead_positive(q, _sympy_gen_key):
-            q = _negated(q)
-            if e % 2:
-                c = -c
-        parts.append((q, e))
-    return c, parts
-
-
-def _sympy_value(fr):
-    """canonical() of a rational function known by its irreducible factors, built from them (the
-    numeric coefficient kept in front, as factor() keeps it), not re-factored."""
-    from sympy.core.mul import _keep_coeff
-
-    c, parts = _sympy_signed(fr)
-    return _keep_coeff(sympy.Rational(c.numerator, c.denominator), sympy.Mul(*[_poly_expr(q) ** e for q, e in parts]))
-
-
-def _value_text(fr) -> str:
-    """str(_sympy_value(fr)), printed here as sympy's StrPrinter prints a product: the sign, then
-    the numerator's items, then '/' and the denominator's (in parentheses when more than one), the
-    items in sympy's factor order -- the number first, the symbols by name, then the sums. With
-    more than one sum the sums' own order is sympy's (a sort key over their terms): printed by
-    sympy."""
-    from .ratfun import _poly_text
-
-    c, parts = _sympy_signed(fr)
-    sums = [(q, e) for q, e in parts if len(q) > 1]
-    if len(sums) > 1:
-        return str(_sympy_value(fr))
-    syms = sorted(((q[0][0][0][0], e) for q, e in parts if len(q) == 1), key=lambda t: t[0])
-    items = syms + [(f"({_poly_text(_printed_terms(q))})", e) for q, e in sums]
-    if c == 1 and len(items) == 1 and (items[0][1] < -1 or items[0][1] == 1):
-        # not a product: a lone power x**(-2), or the factor itself (a sum without parentheses)
-        t, e = items[0]
-        return (t[1:-1] if sums else t) if e == 1 else f"{t}**({e})"
-    if c == -1 and not syms and len(sums) == 1 and sums[0][1] == 1:
-        # factor()'s _keep_coeff: -1 times a lone sum is the sum negated term by term
-        q = sums[0][0]
-        return _poly_text(_printed_terms(_negated(q)))
-    sign = "-" if c < 0 else ""
-    p, d = abs(c.numerator), c.denominator
-    num = ([str(p)] if p != 1 else []) + [t if e == 1 else f"{t}**{e}" for t, e in items if e > 0]
-    den = ([str(d)] if d != 1 else []) + [t if e == -1 else f"{t}**{-e}" for t, e in items if e < 0]
-    out = sign + ("*".join(num) or "1")
-    if den:
-        out += "/" + (den[0] if len(den) == 1 else "(" + "*".join(den) + ")")
-    return out
 
 
 @lru_cache(maxsize=1 << 14)

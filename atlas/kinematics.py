@@ -11,13 +11,12 @@ from fractions import Fraction
 from functools import lru_cache
 from typing import Iterable, Sequence
 
-import sympy
-from sympy.polys.matrices import DomainMatrix
-from sympy.polys.matrices.exceptions import DMNonInvertibleMatrixError
-
 from .canonical import Circuit, Structure
 from .exprs import ratio_name, sample_value, symbol
+from .lazy import lazy_module
 from .model import GRMError
+
+sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
 
 class SingularError(GRMError):
@@ -60,6 +59,9 @@ def solve_symbolic(parent, circuits, driven: Sequence, what: str = "GRM") -> dic
     out = {v: [sympy.Integer(1) if v == d else sympy.Integer(0) for d in driven] for v in driven}
     if not unknown:
         return out
+    from sympy.polys.matrices import DomainMatrix
+    from sympy.polys.matrices.exceptions import DMNonInvertibleMatrixError
+
     K = sympy.QQ.frac_field(*syms) if syms else sympy.QQ
     col = {v: i for i, v in enumerate(unknown)}
     dcol = {v: i for i, v in enumerate(driven)}
@@ -89,7 +91,24 @@ def solve_symbolic(parent, circuits, driven: Sequence, what: str = "GRM") -> dic
     return out
 
 
-def _nonzero_support(M: DomainMatrix, names: Sequence) -> list:
+def solve_factored(parent, circuits, driven: Sequence, what: str = "GRM") -> dict:
+    """solve_symbolic with atlas.ratfun's factored rational functions (FR) instead of sympy: the
+    same solution (a rational function has one normalised factored form), without importing
+    sympy. A unit's gains are solved this way for the enumerator, which then never needs sympy.
+    A system that is not square or is singular raises solve_symbolic's error."""
+    from .ratfun import FR
+
+    layout = _layout(parent, circuits, driven)
+    out = None
+    if layout is not None:
+        out = _eliminate(layout, driven, lambda a, b, name: FR.const(a) + FR.const(b) * FR.var(name), FR.const, FR.is_zero)
+    if out is None:
+        solve_symbolic(parent, circuits, driven, what)  # raises, with its message
+        raise AssertionError(f"{what}: singular factored, not symbolically")
+    return out
+
+
+def _nonzero_support(M, names: Sequence) -> list:
     """The names of the columns that some null vector of M uses (the offenders of a singular M)."""
     support = set()
     for vec in M.nullspace().to_list():
@@ -112,22 +131,27 @@ def solve_numeric(parent, circuits, driven: Sequence, values: dict) -> dict | No
     layout = _layout(parent, circuits, driven)
     if layout is None:
         return None
+    return _eliminate(layout, driven, lambda a, b, name: a + b * values[name], Fraction, lambda x: x == 0)
+
+
+def _eliminate(layout, driven: Sequence, entry, const, is_zero) -> dict | None:
+    """Gauss-Jordan elimination of the square circuit system over a field: ``entry(a, b, name)``
+    is a + b * e_name, ``const(k)`` the integer k; None if singular."""
     unknown, rows, col, dcol = layout
     nu, nd = len(unknown), len(driven)
     # augmented matrix [M | -N]
     aug = []
     for coef, name in rows:
-        e = values[name]
-        row = [Fraction(0)] * (nu + nd)
+        row = [const(0)] * (nu + nd)
         for v, (a, b) in coef.items():
-            val = a + b * e
+            val = entry(a, b, name)
             if v in col:
-                row[col[v]] += val
+                row[col[v]] = row[col[v]] + val
             else:
-                row[nu + dcol[v]] -= val
+                row[nu + dcol[v]] = row[nu + dcol[v]] - val
         aug.append(row)
     for c in range(nu):
-        piv = next((r for r in range(c, nu) if aug[r][c] != 0), None)
+        piv = next((r for r in range(c, nu) if not is_zero(aug[r][c])), None)
         if piv is None:
             return None
         aug[c], aug[piv] = aug[piv], aug[c]
@@ -135,10 +159,10 @@ def solve_numeric(parent, circuits, driven: Sequence, values: dict) -> dict | No
         rowc = [x / p for x in aug[c]]
         aug[c] = rowc
         for r in range(nu):
-            if r != c and aug[r][c] != 0:
+            if r != c and not is_zero(aug[r][c]):
                 f = aug[r][c]
                 aug[r] = [x - f * y for x, y in zip(aug[r], rowc)]
-    out = {v: [Fraction(int(v == d)) for d in driven] for v in driven}
+    out = {v: [const(int(v == d)) for d in driven] for v in driven}
     for v, i in col.items():
         out[v] = aug[i][nu:]
     return out

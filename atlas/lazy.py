@@ -10,9 +10,13 @@ class lazy_module:
 
     def __init__(self, name: str):
         self._name = name
+        self._module = None
 
     def __getattr__(self, attr):
-        return getattr(importlib.import_module(self._name), attr)
+        mod = self._module
+        if mod is None:
+            mod = self._module = importlib.import_module(self._name)
+        return getattr(mod, attr)
 
 
 def lazy_attr(module: str, name: str):

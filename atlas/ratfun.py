@@ -1,21 +1,26 @@
 """Rational functions in ratio symbols, kept factored into irreducibles: the fast exact path of
 the unit-by-unit evaluation.
 
-Unit gains are factored once (sympy); a structure-matrix entry is mostly a product of gains of
-different units, so its factorisation is the union of theirs and no polynomial arithmetic is
-needed. Only a sum (a jointed unit's G11*SU + G12*SL) goes back to sympy. Each irreducible factor
-is normalised (integer content 1, leading term positive), so by unique factorisation the printed
-text is the same for equal rational functions, whichever composition produced them.
+Unit gains are solved in this form once (atlas.kinematics.solve_factored); a structure-matrix
+entry is mostly a product of gains of different units, so its factorisation is the union of
+theirs and no polynomial arithmetic is needed. Only a sum (a jointed unit's G11*SU + G12*SL) is
+factored again (python-flint; sympy if it is missing). Each irreducible factor is normalised
+(integer content 1, leading term positive), so by unique factorisation the printed text is the
+same for equal rational functions, whichever composition produced them. :func:`factor_text`
+prints one as ``str(sympy.factor(...))`` does. The enumerator's path never imports sympy (the
+conversions to and from sympy import it when first called).
 """
 from __future__ import annotations
 
+import re
 from fractions import Fraction
 from functools import lru_cache
 from math import gcd
 
-import sympy
-
 from .exprs import symbol
+from .lazy import lazy_module
+
+sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
 _ZERO = Fraction(0)
 
@@ -134,6 +139,12 @@ class FR:
 
     def __neg__(self) -> "FR":
         return FR(-self.c, dict(self.f))
+
+    def __sub__(self, other) -> "FR":
+        return self + (-other if isinstance(other, FR) else FR.const(-other))
+
+    def __truediv__(self, other) -> "FR":
+        return self * (other if isinstance(other, FR) else FR.const(other)) ** -1
 
     # -- renaming: name -> (new name, flipped); a flipped symbol s becomes 1/t
     def rename(self, mapping: dict) -> "FR":
@@ -425,4 +436,111 @@ def _add_cached(ka, kb) -> FR:
     out = _factor_terms(terms) * FR(Fraction(1, den))
     for poly, e in lcm.items():
         out = out * FR(Fraction(1), {poly: -e})
+    return out
+
+
+# ------------------------------------------------------------------ text as sympy prints factor()
+
+
+def _lex_lead_positive(poly, order_key) -> bool:
+    """Whether poly's leading coefficient in lex order is positive, the generators ordered by
+    order_key."""
+    order = sorted(_poly_names(poly), key=order_key)
+    return max(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order))[1] > 0
+
+
+def _negated(poly):
+    return tuple((m, -k) for m, k in poly)
+
+
+def _printed_terms(poly):
+    """The terms in the order sympy's printer gives an Add of them: lex, descending, the
+    symbols in name order (so ``e_1_3*e_5_4 - e_1_3*e_6_5 + e_5_4``)."""
+    order = sorted(_poly_names(poly))
+    return sorted(poly, key=lambda t: tuple(dict(t[0]).get(nm, 0) for nm in order), reverse=True)
+
+
+_GEN = re.compile(r"^(.*?)(\d*)$")
+
+
+def _sympy_gen_key(name: str):
+    """How sympy orders the generators of a polynomial it factors (polyutils._sort_gens: a
+    trailing number compares as a number)."""
+    stem, index = _GEN.match(name).groups()
+    return (stem, int(index) if index else 0)
+
+
+def _sympy_signed(fr):
+    """fr's coefficient and factors with each factor signed as sympy's factor() signs it: its
+    leading coefficient (lex, its generators in _sort_gens order) positive."""
+    c = fr.c
+    parts = []
+    for q, e in fr.f.items():
+        if not _lex_lead_positive(q, _sympy_gen_key):
+            q = _negated(q)
+            if e % 2:
+                c = -c
+        parts.append((q, e))
+    return c, parts
+
+
+def _sympy_value(fr):
+    """canonical() of a rational function known by its irreducible factors, built from them (the
+    numeric coefficient kept in front, as factor() keeps it), not re-factored."""
+    from sympy.core.mul import _keep_coeff
+
+    c, parts = _sympy_signed(fr)
+    return _keep_coeff(sympy.Rational(c.numerator, c.denominator), sympy.Mul(*[_poly_expr(q) ** e for q, e in parts]))
+
+
+def _number_key(k):  # sympy's Number.sort_key()
+    return ((1, 0, "Number"), (0, ()), (), k)
+
+
+def _power_key(name: str, e: int, k=1):  # (k * name**e).sort_key(), Expr.sort_key's rules
+    return ((2, 0, "Symbol"), (1, (name,)), _number_key(e), k)
+
+
+def _printed_term_key(mono, k):
+    if not mono:
+        return _number_key(k)
+    if len(mono) == 1:
+        return _power_key(mono[0][0], mono[0][1], k)
+    factors = tuple(sorted(_power_key(nm, e) for nm, e in mono))
+    return ((3, 0, "Mul"), (len(factors), factors), _number_key(1), k)
+
+
+def _sum_key(poly, e: int):
+    """sympy's sort key of the factor sum**e in a product (Expr.sort_key: the base's class, its
+    number of terms, their keys in printed order, then the exponent): the order in which sympy's
+    printer gives a product's sums."""
+    terms = _printed_terms(poly)
+    return ((3, 1, "Add"), (len(terms), tuple(_printed_term_key(m, k) for m, k in terms)), _number_key(e), 1)
+
+
+def factor_text(fr) -> str:
+    """str(_sympy_value(fr)), printed here as sympy's StrPrinter prints a product: the sign, then
+    the numerator's items, then '/' and the denominator's (in parentheses when more than one), the
+    items in sympy's factor order -- the number first, the symbols by name, then the sums in the
+    order of sympy's sort key (_sum_key). No sympy is imported: the enumerator prints unit gains
+    and jump-over values with it."""
+    c, parts = _sympy_signed(fr)
+    sums = sorted(((q, e) for q, e in parts if len(q) > 1), key=lambda t: _sum_key(*t))
+    syms = sorted(((q[0][0][0][0], e) for q, e in parts if len(q) == 1), key=lambda t: t[0])
+    items = syms + [(f"({_poly_text(_printed_terms(q))})", e) for q, e in sums]
+    if c == 1 and len(items) == 1 and (items[0][1] < -1 or items[0][1] == 1):
+        # not a product: a lone power x**(-2), or the factor itself (a sum without parentheses)
+        t, e = items[0]
+        return (t[1:-1] if sums else t) if e == 1 else f"{t}**({e})"
+    if c == -1 and not syms and len(sums) == 1 and sums[0][1] == 1:
+        # factor()'s _keep_coeff: -1 times a lone sum is the sum negated term by term
+        q = sums[0][0]
+        return _poly_text(_printed_terms(_negated(q)))
+    sign = "-" if c < 0 else ""
+    p, d = abs(c.numerator), c.denominator
+    num = ([str(p)] if p != 1 else []) + [t if e == 1 else f"{t}**{e}" for t, e in items if e > 0]
+    den = ([str(d)] if d != 1 else []) + [t if e == -1 else f"{t}**{-e}" for t, e in items if e < 0]
+    out = sign + ("*".join(num) or "1")
+    if den:
+        out += "/" + (den[0] if len(den) == 1 else "(" + "*".join(den) + ")")
     return out

@@ -10,11 +10,12 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from importlib import resources
 
-import sympy
-
 from .canonical import _circuit, build_tree
 from .exprs import parse
-from .kinematics import solve_symbolic
+from .kinematics import solve_factored, solve_symbolic
+from .lazy import lazy_module
+
+sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
 KINDS = ("IU", "TU", "JU")
 PORT_AXES = ("A", "B")
@@ -28,7 +29,15 @@ class Unit:
     thin: tuple[tuple[str, str, str], ...]
     gears: tuple[tuple[str, str], ...]
     ports: tuple[tuple[str, str], ...]  # port name -> local link (IU-1: y is x)
-    published_gain: object = None  # the catalogue's formula (checked against the paper), for tests
+    published: object = None  # the catalogue's gain as written (text, or a tuple of texts for a JU), for tests
+
+    @cached_property
+    def published_gain(self):
+        """The catalogue's formula (checked against the paper), parsed (atlas.exprs.parse)."""
+        g = self.published
+        if g is None:
+            return None
+        return [parse(x) for x in g] if isinstance(g, tuple) else parse(g)
 
     @property
     def provenance(self) -> str:
@@ -103,12 +112,30 @@ class Unit:
         g = self.gain
         return list(g) if self.kind == "JU" else [g]
 
+    @cached_property
+    def gain_factored(self) -> tuple:
+        """gain_entries() as atlas.ratfun.FR (factored), solved without sympy: what the enumerator
+        uses, so that it never imports sympy."""
+        from .ratfun import FR
+
+        parent, _, _, _, circuits = self.structure
+        if self.kind == "JU":
+            sol = solve_factored(parent, circuits, ["yU", "yL"], what=self.name)
+            return tuple(sol["xU"] + sol["xL"])
+        x, y = self.port("x"), self.port("y")
+        if x == y:
+            return (FR.const(1),)
+        return (solve_factored(parent, circuits, [y], what=self.name)[x][0],)
+
     @property
     def upper_forward_gain(self):
         assert self.kind == "JU"
         return self.gain[0, 0] + self.gain[0, 1]
 
     def to_json(self) -> dict:
+        from .ratfun import factor_text
+
+        texts = [factor_text(g) for g in self.gain_factored]
         return {
             "name": self.name,
             "kind": self.kind,
@@ -117,7 +144,8 @@ class Unit:
             "links": self.n_links,
             "thin": [list(e) for e in self.thin],
             "gears": [list(e) for e in self.gears],
-            "gain": [str(sympy.factor(x)) for x in self.gain_entries()] if self.kind == "JU" else str(sympy.factor(self.gain)),
+            # str(sympy.factor(g)) for each gain entry, printed from the factored form
+            "gain": texts if self.kind == "JU" else texts[0],
         }
 
 
@@ -126,9 +154,6 @@ def _from_json(name: str, d: dict) -> Unit:
     if kind not in KINDS:
         raise ValueError(f"unit {name}: unknown kind {kind!r}")
     g = d.get("gain")
-    published = None
-    if g is not None:
-        published = [parse(x) for x in g] if isinstance(g, list) else parse(g)
     return Unit(
         name=name,
         kind=kind,
@@ -136,7 +161,7 @@ def _from_json(name: str, d: dict) -> Unit:
         thin=tuple((str(a), str(b), str(c)) for a, b, c in d["thin"]),
         gears=tuple((str(a), str(b)) for a, b in d["gears"]),
         ports=tuple(sorted((str(k), str(v)) for k, v in d.get("ports", {}).items())),
-        published_gain=published,
+        published=tuple(g) if isinstance(g, list) else g,
     )
 
 

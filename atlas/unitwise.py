@@ -9,10 +9,11 @@ from __future__ import annotations
 from fractions import Fraction
 from functools import lru_cache
 
-import sympy
-
 from .compose import Composed, Disjointed
+from .lazy import lazy_module
 from .units import get
+
+sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
 
 def _gains_symbolic(pl, extra_subs=None):
@@ -140,9 +141,7 @@ def unitwise_numeric(comp: Composed, values: dict) -> list[list[Fraction]]:
 
 @lru_cache(maxsize=None)
 def _unit_fr(unit_name: str):
-    from .ratfun import FR
-
-    return [FR.from_sympy(g) for g in get(unit_name).gain_entries()]
+    return list(get(unit_name).gain_factored)
 
 
 def unitwise_factored(comp: Composed, rename: dict):
@@ -286,7 +285,32 @@ def _compiled_mod_positional(unit_name: str):
 
     u = get(unit_name)
     index = {ratio_name(j, k): i for i, (j, k) in enumerate(u.gears)}
-    return tuple(_compile_mod(sympy.sympify(g), index) for g in u.gain_entries())
+    return tuple(_compile_mod_fr(g, index) for g in u.gain_factored)
+
+
+def _compile_mod_fr(fr, index: dict):
+    """_compile_mod for a factored rational function (atlas.ratfun.FR): c * prod(factor ** e),
+    a factor of a negative power inverted (ValueError where it vanishes, as _compile_mod: the
+    same denominator, factored)."""
+    c = fr.c.numerator * pow(fr.c.denominator, -1, PRIME) % PRIME
+    facs = [(tuple((tuple((index[nm], e) for nm, e in mono), k % PRIME) for mono, k in poly), e) for poly, e in fr.f.items()]
+    if not facs:
+        return lambda env: c
+
+    def f(env):
+        s = c
+        for poly, e in facs:
+            v = 0
+            for mono, k in poly:
+                t = k
+                for i, x in mono:
+                    t = t * (env[i] if x == 1 else pow(env[i], x, PRIME))
+                v += t
+            v %= PRIME
+            s = s * (pow(v, e, PRIME) if e > 0 else pow(pow(v, -1, PRIME), -e, PRIME)) % PRIME
+        return s
+
+    return f
 
 
 @lru_cache(maxsize=None)

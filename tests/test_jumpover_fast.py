@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 import atlas.jumpover as J
 from atlas.enumerate import Stats, enumerate_grms
-from atlas.ratfun import _factor_terms
+from atlas.ratfun import _factor_terms, _sympy_gen_key
 
 # names whose orders differ: string order puts e_5_10 before e_5_9 and e_10_2 before e_3_9,
 # sympy's generator order compares a trailing number as a number, natural order every number
@@ -71,7 +71,7 @@ def test_trailing_numbers_order_generators_as_sympy_does():
     # e_5_9 x - e_5_10: sympy factors with e_5_9 before e_5_10 (9 < 10), string order the reverse
     q = next(iter(_factor_terms({(("e_1_3", 1), ("e_5_9", 1)): 1, (("e_5_10", 1),): -1}).f))
     check_poly(q)
-    assert J._sympy_gen_key("e_5_9") < J._sympy_gen_key("e_5_10")
+    assert _sympy_gen_key("e_5_9") < _sympy_gen_key("e_5_10")
     assert J._choose_fast(q)[1] == str(J._choose_poly(q).value)
 
 
@@ -84,10 +84,10 @@ def test_value_with_a_rational_coefficient():
 irreducible = polynomial.map(_factor_terms).map(lambda fr: [q for q in fr.f if len(q) > 1]).filter(bool).map(lambda qs: qs[0])
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(
     st.lists(st.tuples(st.sampled_from(NAMES), st.integers(-3, 3).filter(bool)), max_size=4, unique_by=lambda t: t[0]),
-    st.lists(st.tuples(irreducible, st.integers(-2, 2).filter(bool)), max_size=2, unique_by=lambda t: t[0]),
+    st.lists(st.tuples(irreducible, st.integers(-2, 2).filter(bool)), max_size=3, unique_by=lambda t: t[0]),
     st.fractions(min_value=-5, max_value=5, max_denominator=6).filter(bool),
 )
 def test_value_text_is_sympys_canonical_text(syms, sums, c):
