@@ -672,6 +672,17 @@ def test_packed_records_from_workers_store_the_same_rows(tmp_path):
     assert packed and all(isinstance(p, PackedRecord) for p in packed)
     assert [pack_record(r) for r in plain] == packed
     assert pickle.loads(pickle.dumps(packed)) == packed
+    # a shard's records cross processes as one marshal text: back as equal records, every
+    # field of the same type (tuples stay tuples, booleans booleans, None None)
+    shard = run_shard(*tasks_for(params, 1, 1)[0][:5], pack=True)[0]
+    back = pickle.loads(pickle.dumps(shard))
+    assert type(back) is dict and back == dict(shard) and len(back) > 100
+
+    def types(x):
+        return (type(x).__name__, [types(y) for y in x]) if isinstance(x, (list, tuple)) else type(x).__name__
+
+    for k, r in shard.items():
+        assert all(types(getattr(back[k], f)) == types(getattr(r, f)) for f in vars(r)), k
     dbs = []
     for name, recs in (("plain.sqlite", plain), ("packed.sqlite", packed)):
         store = open_store(str(tmp_path / name), create=True)
