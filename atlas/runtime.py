@@ -29,6 +29,11 @@ def fewer_collections():
         yield
     finally:
         gc.set_threshold(*old)
+        # what the run made (caches, records) is long-lived too: freezing it first moves it into
+        # the oldest generation with the rest, without the young-generation collection that the
+        # restored thresholds would otherwise run over all of it at the next allocation (0.5 CPU s
+        # for the ~10^6 objects of 3 DOF up to 13 links)
+        gc.freeze()
         gc.unfreeze()
         _GC_DEPTH[0] = 0
 
