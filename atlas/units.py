@@ -95,18 +95,22 @@ class Unit:
         circuits = tuple(_circuit(j, k, parent, plabel, depth, f"{self.name} gear [{j}, {k}]") for j, k in self.gears)
         return parent, plabel, depth, groups, circuits
 
+    def _solve_gains(self, solve, one):
+        """(xU row, xL row) for a JU, else the forward gain, by ``solve`` (a kinematics solver)."""
+        parent, _, _, _, circuits = self.structure
+        if self.kind == "JU":
+            sol = solve(parent, circuits, ["yU", "yL"], what=self.name)
+            return sol["xU"], sol["xL"]
+        x, y = self.port("x"), self.port("y")
+        if x == y:
+            return one
+        return solve(parent, circuits, [y], what=self.name)[x][0]
+
     @cached_property
     def gain(self):
         """Forward gain g (IU, TU: q_x,p = g q_y,p) or 2x2 gain matrix G (JU), by Tsai's method."""
-        parent, _, _, _, circuits = self.structure
-        if self.kind == "JU":
-            sol = solve_symbolic(parent, circuits, ["yU", "yL"], what=self.name)
-            return sympy.Matrix([sol["xU"], sol["xL"]])
-        x, y = self.port("x"), self.port("y")
-        if x == y:
-            return sympy.Integer(1)
-        sol = solve_symbolic(parent, circuits, [y], what=self.name)
-        return sol[x][0]
+        g = self._solve_gains(solve_symbolic, sympy.Integer(1))
+        return sympy.Matrix(list(g)) if self.kind == "JU" else g
 
     def gain_entries(self) -> list:
         g = self.gain
@@ -118,14 +122,8 @@ class Unit:
         uses, so that it never imports sympy."""
         from .ratfun import FR
 
-        parent, _, _, _, circuits = self.structure
-        if self.kind == "JU":
-            sol = solve_factored(parent, circuits, ["yU", "yL"], what=self.name)
-            return tuple(sol["xU"] + sol["xL"])
-        x, y = self.port("x"), self.port("y")
-        if x == y:
-            return (FR.const(1),)
-        return (solve_factored(parent, circuits, [y], what=self.name)[x][0],)
+        g = self._solve_gains(solve_factored, FR.const(1))
+        return tuple(g[0] + g[1]) if self.kind == "JU" else (g,)
 
     @property
     def upper_forward_gain(self):
