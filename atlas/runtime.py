@@ -19,7 +19,8 @@ def fewer_collections():
         try:
             yield
         finally:
-            _GC_DEPTH[0] -= 1
+            # (never below 0: an inner use in a generator closed after the outer one ended)
+            _GC_DEPTH[0] = max(0, _GC_DEPTH[0] - 1)
         return
     old = gc.get_threshold()
     _GC_DEPTH[0] = 1
@@ -28,6 +29,7 @@ def fewer_collections():
     try:
         yield
     finally:
+        _GC_DEPTH[0] = 0  # first: whatever happens below, a later use is an outermost one
         gc.set_threshold(*old)
         # what the run made (caches, records) is long-lived too: freezing it first moves it into
         # the oldest generation with the rest, without the young-generation collection that the
@@ -35,7 +37,6 @@ def fewer_collections():
         # for the ~10^6 objects of 3 DOF up to 13 links)
         gc.freeze()
         gc.unfreeze()
-        _GC_DEPTH[0] = 0
 
 
 def freeze_long_lived() -> None:

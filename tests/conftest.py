@@ -15,3 +15,13 @@ def example(request):
 
 def example_json(name):
     return json.loads((EXAMPLES / f"{name}.json").read_text())
+
+
+@pytest.fixture(autouse=True)
+def _collector_settings_restored():
+    """No test leaves atlas.runtime.fewer_collections entered: its depth counter once stayed
+    above 0 in the suite, and every later use in the process did nothing."""
+    import atlas.runtime as R
+
+    yield
+    assert R._GC_DEPTH == [0], f"fewer_collections' depth counter left at {R._GC_DEPTH[0]}"

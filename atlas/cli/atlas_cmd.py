@@ -13,6 +13,7 @@ from .common import MAX_LIMIT, bounded, emit_json
 from .output import Column, Schema, field, fields_option, format_option, n_of_m, write_records
 
 from ..lazy import lazy_attr, lazy_module
+from ..runtime import fewer_collections, freeze_long_lived
 from ..store.signals import _restore_in_child
 
 # The store (SQLAlchemy) is imported when first used: enumerate starts its workers before that
@@ -343,9 +344,11 @@ def _on_int(signum, frame):
     _raise_for(signum, frame)
 
 
-# code where a raise would be dropped (at-fork hooks, the watchdog's thread)
+# code where a raise would be dropped (at-fork hooks, the watchdog's thread), or would leave
+# process-wide state half restored (the collector's settings: fewer_collections' depth counter
+# stayed above 0 when a deferred raise landed in its exit, and later uses in the process did nothing)
 _UNSAFE = {f.__code__ for f in (_before_fork, _after_fork_in_parent, _after_fork_in_child, _prctl, _lifeline, _follow_main, _kill_children,
-                                 _start_watchdog, _restore_in_child)}
+                                 _start_watchdog, _restore_in_child, fewer_collections.__wrapped__)}
 
 
 def _owns_process() -> bool:
@@ -421,7 +424,6 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
     interrupted; every transaction is whole, and running the same command again completes it."""
     from ..enumerate import Params, Stats, merge, parse_dof, start_parts, tasks_for, unit_names
-    from ..runtime import fewer_collections, freeze_long_lived
 
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
