@@ -23,7 +23,9 @@ What is measured:
    (kinematics.tsai_matrix, exact over the fraction field) per GRM, on a seeded sample of the
    distinct GRMs of the dedup set; every sampled matrix is checked equal (untimed).
 5. jobs: ``enumerate --jobs 1`` against ``--jobs 2`` on one case (best of --repeat runs each), the
-   two exports compared byte for byte.
+   two exports compared byte for byte; and in the same rounds two independent ``--jobs 1`` runs at
+   once, the machine's ceiling for two processes (2 x alone / at once; both vCPUs busy slow each
+   other down here), with the share of it that ``--jobs 2`` reaches.
 6. split (issue 12): the library path in a child process (``enumerate_grms`` then
    ``store.add_records`` into SQLite) on one case, CPU seconds per stage: generation (the candidate
    walk, item lists, shard partition), checks (compose, validate, unit-by-unit against Tsai
@@ -413,19 +415,45 @@ def bench_structure(cands, sample: int, seed: int = 4) -> dict:
 # ------------------------------------------------------------------ 5: jobs
 
 
+def run_pair(args_a: list[str], args_b: list[str]) -> float:
+    """Wall seconds of two `grm-atlas` children started together, until both have exited."""
+    t0 = time.perf_counter()
+    ps = [subprocess.Popen([sys.executable, "-m", "atlas.cli", *map(str, a)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+          for a in (args_a, args_b)]
+    for p in ps:
+        _, err = p.communicate()
+        if p.returncode != 0:
+            raise SystemExit(f"bench: grm-atlas {' '.join(map(str, p.args[3:]))} failed ({p.returncode}):\n{err.decode()}")
+    return time.perf_counter() - t0
+
+
 def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
+    """--jobs 1 against --jobs 2, and the machine's own ceiling for two processes in the same
+    rounds: two independent --jobs 1 runs at once (nothing shared, nothing sent). On this 2-vCPU
+    VM both vCPUs busy slow each other down by 0-25% from one minute to the next (a plain Python
+    loop, alone and two at once), which no scheduling of the work can win back; 2 x (one run
+    alone) / (two at once) is the best any --jobs 2 could do then."""
     runs = {1: [], 2: []}
+    pairs = []
     dbs = {}
-    for _ in range(repeat):
+    for i in range(repeat):
         for j in (1, 2):
             r = enumerate_case(dof, links, tmp, "--jobs", j)
             runs[j].append(r)
             dbs.setdefault(j, r["db"])
+        pair_dbs = [tmp / f"pair_{i}_{k}.sqlite" for k in (0, 1)]
+        pairs.append(round(run_pair(*(["enumerate", "--dof", dof, "--max-links", links, "--db", d, "-q", "--jobs", 1] for d in pair_dbs)), 3))
+        for d in pair_dbs:
+            d.unlink(missing_ok=True)
     identical = export(dbs[1]) == export(dbs[2])
     for rs in runs.values():
         for r in rs:
             Path(r["db"]).unlink(missing_ok=True)
     best = {j: min(rs, key=lambda r: r["wall_s"]) for j, rs in runs.items()}
+    speedup = best[1]["wall_s"] / best[2]["wall_s"]
+    ceiling = 2 * best[1]["wall_s"] / min(pairs)
+    # per round (the three runs of one round are minutes apart at most)
+    rounds = sorted(round((a["wall_s"] / b["wall_s"]) / (2 * a["wall_s"] / p), 3) for a, b, p in zip(runs[1], runs[2], pairs))
     return {
         "case": f"{dof}:{links}", "repeat": repeat, "distinct": best[1]["distinct"], "identical_export": identical,
         "loadavg_after": loadavg(),
@@ -433,8 +461,12 @@ def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
         "jobs1_run_s": best[1]["run_s"], "jobs2_run_s": best[2]["run_s"],
         "jobs1_cpu_s": best[1]["cpu_s"], "jobs2_cpu_s": best[2]["cpu_s"],
         "all_walls_s": {str(j): [r["wall_s"] for r in rs] for j, rs in runs.items()},
-        "speedup": round(best[1]["wall_s"] / best[2]["wall_s"], 2),
+        "pair_walls_s": pairs,
+        "speedup": round(speedup, 2),
         "speedup_run": round(best[1]["run_s"] / best[2]["run_s"], 2) if best[2]["run_s"] else None,
+        "ceiling": round(ceiling, 2),
+        "of_ceiling": round(speedup / ceiling, 3),
+        "of_ceiling_median_round": rounds[len(rounds) // 2],
     }
 
 
@@ -517,7 +549,9 @@ def report(res: dict) -> str:
     parts.append(f"\n--jobs 1 vs --jobs 2 on {j['case']} (best of {j['repeat']}; exports identical: {j['identical_export']})\n" + table(
         ["jobs", "wall s", "run s (no start-up)", "CPU s"],
         [[1, j["jobs1_wall_s"], j["jobs1_run_s"], j["jobs1_cpu_s"]], [2, j["jobs2_wall_s"], j["jobs2_run_s"], j["jobs2_cpu_s"]]])
-        + f"\nspeed-up {j['speedup']}x (wall), {j['speedup_run']}x (run)")
+        + f"\nspeed-up {j['speedup']}x (wall), {j['speedup_run']}x (run)"
+        + f"\nthe machine's ceiling in the same rounds, two independent --jobs 1 runs at once: best {min(j['pair_walls_s'])} s, "
+          f"{j['ceiling']}x; --jobs 2 reaches {j['of_ceiling']} of it (median of the rounds {j['of_ceiling_median_round']})")
     sp = res.get("split")
     if sp:
         parts.append(f"\nsplit of the library path on {sp['case']} ({sp['distinct']} GRMs from {sp['candidates']} candidates; cut while "

@@ -34,6 +34,7 @@ def test_bench_tiny_run_reports_every_field():
     assert s["tsai_ms"] > 0 and s["unitwise_factored_ms"] > 0 and s["ratio_factored"] > 0
     j = res["jobs"]
     assert j["identical_export"] is True and j["speedup"] > 0
+    assert len(j["pair_walls_s"]) == 1 and j["ceiling"] > 0 and abs(j["of_ceiling"] - j["speedup"] / j["ceiling"]) < 0.01
     assert set(res["targets"]) == {"unitwise_vs_tsai", "key_vs_vf2", "grms_per_s_per_core_3dof", "jobs2_speedup",
                                    "help_vs_old_help", "writes_share"}
     su = res["startup"]
