@@ -736,11 +736,11 @@ class GRMRecord:
         # much of --jobs 2's overhead. As one orjson text they dump ~3x faster. orjson refuses
         # non-string keys and integers beyond 64 bits (then plain pickling); the records hold no
         # tuples (orjson would make lists of them: tests compare records and their types).
-        fields = [self.key, self.dof, self.links, self.graph, self.structure_matrix, self.decompositions, self.jump_over, self.entry_classes]
+        values = [self.key, self.dof, self.links, self.graph, self.structure_matrix, self.decompositions, self.jump_over, self.entry_classes]
         try:
-            return (_record_from_json, (orjson.dumps(fields),))
+            return (_record_from_json, (orjson.dumps(values),))
         except TypeError:
-            return (GRMRecord, tuple(fields))
+            return (GRMRecord, tuple(values))
 
     @property
     def gear_pairs(self) -> int:

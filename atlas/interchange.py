@@ -14,8 +14,10 @@ keeps the adjacency only: no roles, kinds or labels). Output is deterministic (i
 the links' and pairs' order in the canonical graph)."""
 from __future__ import annotations
 
-from typing import Iterable, TextIO
+from typing import TYPE_CHECKING, Iterable, TextIO
 
+if TYPE_CHECKING:  # imported where used: networkx is slow to import
+    import networkx as nx
 
 from .exprs import ratio_name
 from .model import GRM

@@ -10,7 +10,6 @@ form chains on one database: each case resumes where the previous interrupted ru
 every CHECK_EVERY-th case (and the last) verifies the atlas and completes it."""
 from __future__ import annotations
 
-import json
 import os
 import random
 import signal

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from fractions import Fraction
 from operator import itemgetter
-from typing import Iterable, Iterator
+from typing import TYPE_CHECKING, Iterable, Iterator
 
 from sqlalchemy import Integer, bindparam, func, insert, select, update
 from sqlalchemy.orm import selectinload
@@ -18,6 +18,9 @@ from ..model import GRM, GRMError
 from ..runtime import fewer_collections
 from .db import Store, dumps, versions
 from .models import DecompositionRow, EntryRow, GRMRow, GRMUnitRow, JumpOverRow, Run, UnitRow
+
+if TYPE_CHECKING:
+    from ..enumerate import PackedRecord
 
 # imported at first use: `grm-atlas counts` needs none of these (the store and SQLAlchemy only)
 sympy = lazy_module("sympy")
