@@ -39,8 +39,7 @@ from .exprs import canonical, parse_number, sample_value, symbol
 from .kinematics import det_numeric
 from .lazy import lazy_module
 from .model import GRMError
-from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms
-from .ratfun import factor_text as _value_text
+from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms, factor_text
 
 sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
@@ -641,7 +640,7 @@ def _choose_fast(poly):
         return None
     x, a, b = parts
     fb, fa = _factor_terms(b), _factor_terms(a)
-    return x, _value_text(FR(Fraction(-1)) * fb * fa ** -1), tuple(a.items()), tuple(b.items()), _value_polys(fb, fa)
+    return x, factor_text(FR(Fraction(-1)) * fb * fa ** -1), tuple(a.items()), tuple(b.items()), _value_polys(fb, fa)
 
 
 @lru_cache(maxsize=1 << 16)

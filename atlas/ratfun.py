@@ -484,15 +484,6 @@ def _sympy_signed(fr):
     return c, parts
 
 
-def _sympy_value(fr):
-    """canonical() of a rational function known by its irreducible factors, built from them (the
-    numeric coefficient kept in front, as factor() keeps it), not re-factored."""
-    from sympy.core.mul import _keep_coeff
-
-    c, parts = _sympy_signed(fr)
-    return _keep_coeff(sympy.Rational(c.numerator, c.denominator), sympy.Mul(*[_poly_expr(q) ** e for q, e in parts]))
-
-
 def _number_key(k):  # sympy's Number.sort_key()
     return ((1, 0, "Number"), (0, ()), (), k)
 
@@ -519,7 +510,8 @@ def _sum_key(poly, e: int):
 
 
 def factor_text(fr) -> str:
-    """str(_sympy_value(fr)), printed here as sympy's StrPrinter prints a product: the sign, then
+    """The text of sympy's canonical form of fr (str(sympy.factor(...)) of it, the numeric
+    coefficient kept in front), printed here as sympy's StrPrinter prints a product: the sign, then
     the numerator's items, then '/' and the denominator's (in parentheses when more than one), the
     items in sympy's factor order -- the number first, the symbols by name, then the sums in the
     order of sympy's sort key (_sum_key). No sympy is imported: the enumerator prints unit gains

@@ -139,11 +139,6 @@ def unitwise_numeric(comp: Composed, values: dict) -> list[list[Fraction]]:
 # ------------------------------------------------------------------ fast exact path (factored)
 
 
-@lru_cache(maxsize=None)
-def _unit_fr(unit_name: str):
-    return list(get(unit_name).gain_factored)
-
-
 def unitwise_factored(comp: Composed, rename: dict):
     """A as factored rational functions (atlas.ratfun.FR); ``rename`` maps the composition's ratio
     names to (new name, flipped) — a flipped symbol s stands for 1/t."""
@@ -157,7 +152,8 @@ def _unit_fr_plans(unit_name: str):
     """The unit's gain entries as rename plans, with its gear pairs (local ratio name, j, k)."""
     from .exprs import ratio_name
 
-    return [g.rename_plan() for g in _unit_fr(unit_name)], [(ratio_name(j, k), j, k) for j, k in get(unit_name).gears]
+    u = get(unit_name)
+    return [g.rename_plan() for g in u.gain_factored], [(ratio_name(j, k), j, k) for j, k in u.gears]
 
 
 def _fr_gains(rename: dict):
@@ -250,33 +246,6 @@ def _renamed_item(n: int, item, targets: tuple):
 PRIME = (1 << 61) - 1
 
 
-def _compile_mod(expr, index=None):
-    """A function of env (ratio name -> residue; with ``index``, a sequence of residues in which
-    the ratio named nm is env[index[nm]])."""
-    if expr.is_Symbol:
-        name = expr.name if index is None else index[expr.name]
-        return lambda env: env[name]
-    if expr.is_Rational:
-        val = int(expr.p) * pow(int(expr.q), -1, PRIME) % PRIME
-        return lambda env: val
-    args = [_compile_mod(a, index) for a in expr.args]
-    if expr.is_Add:
-        return lambda env: sum(a(env) for a in args) % PRIME
-    if expr.is_Mul:
-        def f(env):
-            s = 1
-            for a in args:
-                s = s * a(env) % PRIME
-            return s
-        return f
-    if expr.is_Pow and expr.exp.is_Integer:
-        b, e = args[0], int(expr.exp)
-        if e >= 0:
-            return lambda env: pow(b(env), e, PRIME)
-        return lambda env: pow(pow(b(env), -1, PRIME), -e, PRIME)
-    raise ValueError(f"cannot compile {expr}")
-
-
 @lru_cache(maxsize=None)
 def _compiled_mod_positional(unit_name: str):
     """The unit's gain entries as functions of the tuple of its ratio residues, in the order of
@@ -289,9 +258,9 @@ def _compiled_mod_positional(unit_name: str):
 
 
 def _compile_mod_fr(fr, index: dict):
-    """_compile_mod for a factored rational function (atlas.ratfun.FR): c * prod(factor ** e),
-    a factor of a negative power inverted (ValueError where it vanishes, as _compile_mod: the
-    same denominator, factored)."""
+    """A function of the tuple of residues (the ratio named nm is env[index[nm]]) for a factored
+    rational function (atlas.ratfun.FR): c * prod(factor ** e), a factor of a negative power
+    inverted (ValueError where it vanishes: pow(0, -1, p))."""
     c = fr.c.numerator * pow(fr.c.denominator, -1, PRIME) % PRIME
     facs = [(tuple((tuple((index[nm], e) for nm, e in mono), k % PRIME) for mono, k in poly), e) for poly, e in fr.f.items()]
     if not facs:

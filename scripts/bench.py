@@ -378,10 +378,9 @@ def bench_structure(cands, sample: int, seed: int = 4) -> dict:
     # once per process, as in the enumerator: every unit's gains compiled; then both methods run
     # on other GRMs first (sympy's caches), so the sample measures the per-GRM work only
     from atlas import units as catalogue
-    from atlas.unitwise import _unit_fr
 
     for u in catalogue.units(extended=True):
-        _unit_fr(u.name)
+        u.gain_factored
     for comp, st in warm:
         unitwise_factored(comp, {})
         unitwise_matrix(comp)

@@ -16,7 +16,35 @@ from atlas.kinematics import SingularError, solve_factored, solve_symbolic
 from atlas.model import GRM
 from atlas.canonical import analyse
 from atlas.ratfun import FR
-from atlas.unitwise import PRIME, _compile_mod, _compiled_mod_positional
+from atlas.unitwise import PRIME, _compiled_mod_positional
+
+
+def _compile_mod(expr, index=None):
+    """The reference: a sympy expression compiled modulo PRIME (the library's compiler before
+    the factored one), a function of env (ratio name -> residue; with ``index``, a sequence of
+    residues in which the ratio named nm is env[index[nm]])."""
+    if expr.is_Symbol:
+        name = expr.name if index is None else index[expr.name]
+        return lambda env: env[name]
+    if expr.is_Rational:
+        val = int(expr.p) * pow(int(expr.q), -1, PRIME) % PRIME
+        return lambda env: val
+    args = [_compile_mod(a, index) for a in expr.args]
+    if expr.is_Add:
+        return lambda env: sum(a(env) for a in args) % PRIME
+    if expr.is_Mul:
+        def f(env):
+            s = 1
+            for a in args:
+                s = s * a(env) % PRIME
+            return s
+        return f
+    if expr.is_Pow and expr.exp.is_Integer:
+        b, e = args[0], int(expr.exp)
+        if e >= 0:
+            return lambda env: pow(b(env), e, PRIME)
+        return lambda env: pow(pow(b(env), -1, PRIME), -e, PRIME)
+    raise ValueError(f"cannot compile {expr}")
 
 
 def every_unit():

@@ -90,13 +90,14 @@ irreducible = polynomial.map(_factor_terms).map(lambda fr: [q for q in fr.f if l
     st.lists(st.tuples(irreducible, st.integers(-2, 2).filter(bool)), max_size=3, unique_by=lambda t: t[0]),
     st.fractions(min_value=-5, max_value=5, max_denominator=6).filter(bool),
 )
-def test_value_text_is_sympys_canonical_text(syms, sums, c):
+def test_factor_text_is_sympys_canonical_text(syms, sums, c):
+    """atlas.ratfun.factor_text, which prints jump-over values and unit gains without sympy."""
     from atlas.exprs import canonical
-    from atlas.ratfun import FR
+    from atlas.ratfun import FR, factor_text
 
     fr = FR(c)
     for name, e in syms:
         fr = fr * FR.var(name, e)
     for q, e in sums:
         fr = fr * FR(1, {q: e})
-    assert J._value_text(fr) == str(canonical(fr.to_sympy()))
+    assert factor_text(fr) == str(canonical(fr.to_sympy()))
