@@ -431,19 +431,30 @@ def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
     rounds: two independent --jobs 1 runs at once (nothing shared, nothing sent). On this 2-vCPU
     VM both vCPUs busy slow each other down by 0-25% from one minute to the next (a plain Python
     loop, alone and two at once), which no scheduling of the work can win back; 2 x (one run
-    alone) / (two at once) is the best any --jobs 2 could do then."""
+    alone) / (two at once) is the best any --jobs 2 could do then.
+
+    The host's speed drifts within minutes, so a round's runs alternate their order (--jobs 1,
+    --jobs 2, the pair; then the other way round), and besides the best of each (speedup) the
+    median over the rounds of --jobs 1 / --jobs 2 within a round is given (speedup_median_round)."""
     runs = {1: [], 2: []}
     pairs = []
     dbs = {}
-    for i in range(repeat):
-        for j in (1, 2):
-            r = enumerate_case(dof, links, tmp, "--jobs", j)
-            runs[j].append(r)
-            dbs.setdefault(j, r["db"])
+
+    def pair(i):
         pair_dbs = [tmp / f"pair_{i}_{k}.sqlite" for k in (0, 1)]
         pairs.append(round(run_pair(*(["enumerate", "--dof", dof, "--max-links", links, "--db", d, "-q", "--jobs", 1] for d in pair_dbs)), 3))
         for d in pair_dbs:
             d.unlink(missing_ok=True)
+
+    for i in range(repeat):
+        if i % 2:
+            pair(i)
+        for j in ((1, 2) if i % 2 == 0 else (2, 1)):
+            r = enumerate_case(dof, links, tmp, "--jobs", j)
+            runs[j].append(r)
+            dbs.setdefault(j, r["db"])
+        if i % 2 == 0:
+            pair(i)
     identical = export(dbs[1]) == export(dbs[2])
     for rs in runs.values():
         for r in rs:
@@ -453,6 +464,7 @@ def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
     ceiling = 2 * best[1]["wall_s"] / min(pairs)
     # per round (the three runs of one round are minutes apart at most)
     rounds = sorted(round((a["wall_s"] / b["wall_s"]) / (2 * a["wall_s"] / p), 3) for a, b, p in zip(runs[1], runs[2], pairs))
+    per_round = [round(a["wall_s"] / b["wall_s"], 3) for a, b in zip(runs[1], runs[2])]
     return {
         "case": f"{dof}:{links}", "repeat": repeat, "distinct": best[1]["distinct"], "identical_export": identical,
         "loadavg_after": loadavg(),
@@ -462,6 +474,8 @@ def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
         "all_walls_s": {str(j): [r["wall_s"] for r in rs] for j, rs in runs.items()},
         "pair_walls_s": pairs,
         "speedup": round(speedup, 2),
+        "speedup_rounds": per_round,
+        "speedup_median_round": sorted(per_round)[len(per_round) // 2],
         "speedup_run": round(best[1]["run_s"] / best[2]["run_s"], 2) if best[2]["run_s"] else None,
         "ceiling": round(ceiling, 2),
         "of_ceiling": round(speedup / ceiling, 3),
@@ -501,7 +515,8 @@ def targets(res: dict) -> dict:
                                            "met": big["grms_per_cpu_s"] >= TARGETS["grms_per_s_per_core_3dof"]}
     jb = res.get("jobs")
     if jb:
-        out["jobs2_speedup"] = {"target": TARGETS["jobs2_speedup"], "measured": jb["speedup"], "identical_export": jb["identical_export"],
+        out["jobs2_speedup"] = {"target": TARGETS["jobs2_speedup"], "measured": jb["speedup"], "median_round": jb["speedup_median_round"],
+                                "identical_export": jb["identical_export"],
                                 "met": jb["speedup"] >= TARGETS["jobs2_speedup"] and jb["identical_export"]}
     su = res.get("startup")
     if su:
@@ -548,7 +563,7 @@ def report(res: dict) -> str:
     parts.append(f"\n--jobs 1 vs --jobs 2 on {j['case']} (best of {j['repeat']}; exports identical: {j['identical_export']})\n" + table(
         ["jobs", "wall s", "run s (no start-up)", "CPU s"],
         [[1, j["jobs1_wall_s"], j["jobs1_run_s"], j["jobs1_cpu_s"]], [2, j["jobs2_wall_s"], j["jobs2_run_s"], j["jobs2_cpu_s"]]])
-        + f"\nspeed-up {j['speedup']}x (wall), {j['speedup_run']}x (run)"
+        + f"\nspeed-up {j['speedup']}x (wall), {j['speedup_run']}x (run); per round {j['speedup_rounds']}, median {j['speedup_median_round']}x"
         + f"\nthe machine's ceiling in the same rounds, two independent --jobs 1 runs at once: best {min(j['pair_walls_s'])} s, "
           f"{j['ceiling']}x; --jobs 2 reaches {j['of_ceiling']} of it (median of the rounds {j['of_ceiling_median_round']})")
     sp = res.get("split")

@@ -35,6 +35,9 @@ def test_bench_tiny_run_reports_every_field():
     j = res["jobs"]
     assert j["identical_export"] is True and j["speedup"] > 0
     assert len(j["pair_walls_s"]) == 1 and j["ceiling"] > 0 and abs(j["of_ceiling"] - j["speedup"] / j["ceiling"]) < 0.01
+    # one round: its own ratio is the best-of ratio
+    assert len(j["speedup_rounds"]) == 1 and abs(j["speedup_median_round"] - j["speedup"]) < 0.01
+    assert res["targets"]["jobs2_speedup"]["median_round"] == j["speedup_median_round"]
     assert set(res["targets"]) == {"unitwise_vs_tsai", "key_vs_vf2", "grms_per_s_per_core_3dof", "jobs2_speedup",
                                    "help_vs_old_help", "writes_share"}
     su = res["startup"]
@@ -43,3 +46,29 @@ def test_bench_tiny_run_reports_every_field():
     wr = res["writes"]
     assert wr["grms"] > 0 and 0 < wr["write_share_cpu"] < 1 and wr["rows"]["grms"] == wr["grms"]
     assert all(isinstance(t["met"], bool) for t in res["targets"].values())
+
+
+def test_bench_jobs_alternates_the_order_of_a_rounds_runs(monkeypatch, tmp_path):
+    """Round 0 runs --jobs 1, --jobs 2, the pair; round 1 the other way round (the host's speed
+    drifts within minutes); the median of the per-round ratios is reported beside the best-of."""
+    sys.path.insert(0, str(BENCH.parent))
+    try:
+        import bench
+    finally:
+        sys.path.remove(str(BENCH.parent))
+    calls, walls = [], iter([10.0, 5.0, 6.0, 9.0])  # in call order: round 0 j1, j2; round 1 j2, j1
+
+    def case(dof, links, tmp, *extra, code_dir=None):
+        db = tmp / f"{len(calls)}.sqlite"
+        db.write_text("")
+        calls.append(f"j{extra[-1]}")
+        return {"wall_s": next(walls), "run_s": 1.0, "cpu_s": 1.0, "distinct": 1, "db": str(db)}
+
+    monkeypatch.setattr(bench, "enumerate_case", case)
+    monkeypatch.setattr(bench, "run_pair", lambda a, b: calls.append("pair") or 12.0)
+    monkeypatch.setattr(bench, "export", lambda db: "same")
+    res = bench.bench_jobs(3, 8, tmp_path, 2)
+    assert calls == ["j1", "j2", "pair", "pair", "j2", "j1"]
+    assert res["all_walls_s"] == {"1": [10.0, 9.0], "2": [5.0, 6.0]}
+    assert res["speedup_rounds"] == [2.0, 1.5] and res["speedup"] == 1.8  # 9 / 5
+    assert res["speedup_median_round"] == 2.0 and res["identical_export"] is True
