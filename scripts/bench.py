@@ -2,7 +2,7 @@
 """Benchmarks of issue 8, measured in one run on this machine; prints tables and, as the last
 line of stdout, one JSON object with every figure.
 
-    python scripts/bench.py            # the full run (about 10-15 minutes on 2 cores)
+    python scripts/bench.py            # the full run (about 20 minutes on 2 cores)
     python scripts/bench.py --quick    # a reduced run (under a minute), e.g. as a smoke test
 
 What is measured:
@@ -11,7 +11,9 @@ What is measured:
    checks, symbolic records, jump-over and the SQLite writes all included), per case DOF:LINKS:
    distinct GRMs stored per second of wall time (process start to exit) and per CPU second (user +
    system of the process and its workers: the per-core figure, which other load on the machine
-   does not inflate), and the peak RSS of the process (ru_maxrss from wait4).
+   does not inflate), and the peak RSS of the process (ru_maxrss from wait4); best of --repeat
+   runs each (by CPU s: on this shared VM a single run's CPU time varies by 10-20%), with the peak
+   RSS the largest of them.
 2. memory: peak RSS above a trivial run's (the interpreter and imports), against candidates and
    distinct keys, and the largest case again with 8x the shards (memory held per shard).
 3. dedup: canonical keys (atlas.canonical.canonicalize + a dict) against pairwise networkx VF2 (each
@@ -228,9 +230,20 @@ def bench_before_after(cases, commit: str, tmp: Path) -> list[dict]:
 # ------------------------------------------------------------------ 1, 2: throughput and memory
 
 
-def bench_throughput(cases, tmp: Path, memory_shards: int) -> tuple[list[dict], dict]:
+def best_case(dof: int, links: int, tmp: Path, repeat: int) -> dict:
+    """enumerate_case ``repeat`` times: the run of least CPU time, with every run's CPU s and the
+    largest peak RSS of them."""
+    runs = [enumerate_case(dof, links, tmp) for _ in range(max(1, repeat))]
+    best = min(runs, key=lambda r: r["cpu_s"])
+    for r in runs:
+        if r is not best:
+            Path(r["db"]).unlink(missing_ok=True)
+    return dict(best, runs=len(runs), cpu_s_runs=[r["cpu_s"] for r in runs], peak_rss_mb=max(r["peak_rss_mb"] for r in runs))
+
+
+def bench_throughput(cases, tmp: Path, memory_shards: int, repeat: int = 1) -> tuple[list[dict], dict]:
     base = run_cli(["enumerate", "--dof", 1, "--max-links", 2, "--db", tmp / "baseline.sqlite", "-q", "--format", "json"])
-    rows = [enumerate_case(d, l, tmp) for d, l in cases]
+    rows = [best_case(d, l, tmp, repeat) for d, l in cases]
     baseline = base["rss_mb"]
     for r in rows:
         r["rss_above_baseline_mb"] = round(r["peak_rss_mb"] - baseline, 1)
@@ -533,7 +546,7 @@ def report(res: dict) -> str:
     parts = [f"machine: {m['nproc']} CPUs usable ({m['cpu']}), Python {m['python']}; load average "
              f"{res['loadavg_start']} at start, {res['loadavg_end']} at end; total {res['total_s']} s"]
     tp = res["throughput"]
-    parts.append("\nenumerate -> SQLite (child process, --jobs 1)\n" + table(
+    parts.append(f"\nenumerate -> SQLite (child process, --jobs 1; best of {tp[0].get('runs', 1)} by CPU s)\n" + table(
         ["dof", "links", "candidates", "distinct", "wall s", "GRMs/s", "CPU s", "GRMs/CPU s", "peak RSS MiB", "above base"],
         [[r["dof"], r["links"], r["candidates"], r["distinct"], r["wall_s"], r["grms_per_s"], r["cpu_s"], r["grms_per_cpu_s"],
           r["peak_rss_mb"], r["rss_above_baseline_mb"]] for r in tp]))
@@ -616,7 +629,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dedup-sizes", help="candidate counts N,... (full: %s)" % FULL["dedup_sizes"])
     ap.add_argument("--struct-sample", type=int, help="GRMs in the structure-matrix sample (full: %d)" % FULL["struct_sample"])
     ap.add_argument("--jobs-case", help="DOF:LINKS of the --jobs comparison (full: %s)" % FULL["jobs_case"])
-    ap.add_argument("--repeat", type=int, help="runs per --jobs setting, best taken (full: %d)" % FULL["repeat"])
+    ap.add_argument("--repeat", type=int, help="runs per --jobs setting and per throughput case, best taken (full: %d)" % FULL["repeat"])
     ap.add_argument("--memory-shards", type=int, help="shards of the memory re-run of the largest case (full: %d)" % FULL["memory_shards"])
     ap.add_argument("--split-case", help="DOF:LINKS of the per-stage split (full: %s)" % FULL["split_case"])
     ap.add_argument("--baseline-cases", help="DOF:LINKS,... run with the old code too; empty: skip (full: %s)" % FULL["baseline_cases"])
@@ -636,7 +649,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="grm-bench-") as d:
         tmp = Path(d)
         log("bench: enumerate throughput and memory")
-        res["throughput"], res["memory"] = bench_throughput(parse_cases(cfg["throughput"]), tmp, cfg["memory_shards"])
+        res["throughput"], res["memory"] = bench_throughput(parse_cases(cfg["throughput"]), tmp, cfg["memory_shards"], cfg["repeat"])
         three = [r for r in res["throughput"] if r["dof"] == 3] or res["throughput"]
         big = max(three, key=lambda r: r["distinct"])
         res["compute_only"] = compute_only(big["dof"], big["links"])

@@ -21,6 +21,7 @@ def test_bench_tiny_run_reports_every_field():
     assert res["mode"] == "quick"
     assert {"nproc", "cpu", "python"} <= set(res["machine"])
     assert [(r["dof"], r["links"]) for r in res["throughput"]] == [(3, 8), (2, 7), (3, 9)]
+    assert all(r["runs"] == 1 and r["cpu_s_runs"] == [r["cpu_s"]] for r in res["throughput"])
     for r in res["throughput"]:
         assert r["distinct"] == r["new"] > 0 and r["candidates"] >= r["distinct"]
         assert r["wall_s"] > 0 and r["cpu_s"] > 0 and r["peak_rss_mb"] > 0 and r["grms_per_s"] > 0
@@ -72,3 +73,23 @@ def test_bench_jobs_alternates_the_order_of_a_rounds_runs(monkeypatch, tmp_path)
     assert res["all_walls_s"] == {"1": [10.0, 9.0], "2": [5.0, 6.0]}
     assert res["speedup_rounds"] == [2.0, 1.5] and res["speedup"] == 1.8  # 9 / 5
     assert res["speedup_median_round"] == 2.0 and res["identical_export"] is True
+
+
+def test_best_case_takes_the_run_of_least_cpu_and_the_largest_rss(monkeypatch, tmp_path):
+    sys.path.insert(0, str(BENCH.parent))
+    try:
+        import bench
+    finally:
+        sys.path.remove(str(BENCH.parent))
+    runs = iter([(3.0, 100.0), (2.0, 90.0), (2.5, 120.0)])  # (CPU s, peak RSS MiB)
+
+    def case(dof, links, tmp, *extra, code_dir=None):
+        cpu, rss = next(runs)
+        db = tmp / f"{cpu}.sqlite"
+        db.write_text("")
+        return {"cpu_s": cpu, "peak_rss_mb": rss, "db": str(db), "distinct": 7}
+
+    monkeypatch.setattr(bench, "enumerate_case", case)
+    r = bench.best_case(3, 8, tmp_path, 3)
+    assert (r["cpu_s"], r["peak_rss_mb"], r["runs"], r["cpu_s_runs"]) == (2.0, 120.0, 3, [3.0, 2.0, 2.5])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["2.0.sqlite"]  # the others' databases removed
