@@ -50,6 +50,7 @@ import json
 import os
 import platform
 import random
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -126,6 +127,14 @@ def loadavg() -> list[float]:
 # ------------------------------------------------------------------ child processes
 
 
+def cli_argv(args) -> list[str]:
+    return [sys.executable, "-m", "atlas.cli", *map(str, args)]
+
+
+def cli_failed(args, code: int, stderr: str) -> SystemExit:
+    return SystemExit(f"bench: grm-atlas {' '.join(map(str, args))} failed ({code}):\n{stderr}")
+
+
 def run_cli(args: list[str], code_dir: Path | None = None) -> dict:
     """Run `grm-atlas ARGS` as a child; wall seconds, CPU seconds (with its reaped workers), peak
     RSS (MiB, the largest of the process and its workers) and stdout. ``code_dir``: run the atlas
@@ -136,7 +145,7 @@ def run_cli(args: list[str], code_dir: Path | None = None) -> dict:
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
         # cwd: `-m` puts the working directory first on sys.path, ahead of PYTHONPATH
-        p = subprocess.Popen([sys.executable, "-m", "atlas.cli", *map(str, args)], stdout=out, stderr=err, env=env,
+        p = subprocess.Popen(cli_argv(args), stdout=out, stderr=err, env=env,
                              cwd=str(code_dir) if code_dir is not None else None)
         _, status, ru = os.wait4(p.pid, 0)
         wall = time.perf_counter() - t0
@@ -145,7 +154,7 @@ def run_cli(args: list[str], code_dir: Path | None = None) -> dict:
         err.seek(0)
         stdout, stderr = out.read(), err.read()
     if p.returncode != 0:
-        raise SystemExit(f"bench: grm-atlas {' '.join(map(str, args))} failed ({p.returncode}):\n{stderr}")
+        raise cli_failed(args, p.returncode, stderr)
     return {"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "rss_mb": ru.ru_maxrss / 1024, "stdout": stdout}
 
 
@@ -430,12 +439,11 @@ def bench_structure(cands, sample: int, seed: int = 4) -> dict:
 def run_pair(args_a: list[str], args_b: list[str]) -> float:
     """Wall seconds of two `grm-atlas` children started together, until both have exited."""
     t0 = time.perf_counter()
-    ps = [subprocess.Popen([sys.executable, "-m", "atlas.cli", *map(str, a)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-          for a in (args_a, args_b)]
-    for p in ps:
+    ps = [(a, subprocess.Popen(cli_argv(a), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)) for a in (args_a, args_b)]
+    for a, p in ps:
         _, err = p.communicate()
         if p.returncode != 0:
-            raise SystemExit(f"bench: grm-atlas {' '.join(map(str, p.args[3:]))} failed ({p.returncode}):\n{err.decode()}")
+            raise cli_failed(a, p.returncode, err.decode())
     return time.perf_counter() - t0
 
 
@@ -475,9 +483,10 @@ def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
     best = {j: min(rs, key=lambda r: r["wall_s"]) for j, rs in runs.items()}
     speedup = best[1]["wall_s"] / best[2]["wall_s"]
     ceiling = 2 * best[1]["wall_s"] / min(pairs)
-    # per round (the three runs of one round are minutes apart at most)
-    rounds = sorted(round((a["wall_s"] / b["wall_s"]) / (2 * a["wall_s"] / p), 3) for a, b, p in zip(runs[1], runs[2], pairs))
+    # per round (the runs of one round are minutes apart at most); a round's share of its ceiling,
+    # (j1 / j2) / (2 j1 / pair), is pair / (2 j2)
     per_round = [round(a["wall_s"] / b["wall_s"], 3) for a, b in zip(runs[1], runs[2])]
+    of_ceiling_rounds = [round(p / (2 * b["wall_s"]), 3) for b, p in zip(runs[2], pairs)]
     return {
         "case": f"{dof}:{links}", "repeat": repeat, "distinct": best[1]["distinct"], "identical_export": identical,
         "loadavg_after": loadavg(),
@@ -488,11 +497,11 @@ def bench_jobs(dof, links, tmp: Path, repeat: int) -> dict:
         "pair_walls_s": pairs,
         "speedup": round(speedup, 2),
         "speedup_rounds": per_round,
-        "speedup_median_round": sorted(per_round)[len(per_round) // 2],
+        "speedup_median_round": statistics.median_high(per_round),
         "speedup_run": round(best[1]["run_s"] / best[2]["run_s"], 2) if best[2]["run_s"] else None,
         "ceiling": round(ceiling, 2),
         "of_ceiling": round(speedup / ceiling, 3),
-        "of_ceiling_median_round": rounds[len(rounds) // 2],
+        "of_ceiling_median_round": statistics.median_high(of_ceiling_rounds),
     }
 
 

@@ -5,7 +5,20 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 BENCH = Path(__file__).resolve().parent.parent / "scripts" / "bench.py"
+
+
+@pytest.fixture
+def bench():
+    """scripts/bench.py as a module (its functions are replaced by fakes in the tests that use it)."""
+    sys.path.insert(0, str(BENCH.parent))
+    try:
+        import bench as module
+    finally:
+        sys.path.remove(str(BENCH.parent))
+    return module
 
 
 def test_bench_tiny_run_reports_every_field():
@@ -49,14 +62,9 @@ def test_bench_tiny_run_reports_every_field():
     assert all(isinstance(t["met"], bool) for t in res["targets"].values())
 
 
-def test_bench_jobs_alternates_the_order_of_a_rounds_runs(monkeypatch, tmp_path):
+def test_bench_jobs_alternates_the_order_of_a_rounds_runs(bench, monkeypatch, tmp_path):
     """Round 0 runs --jobs 1, --jobs 2, the pair; round 1 the other way round (the host's speed
     drifts within minutes); the median of the per-round ratios is reported beside the best-of."""
-    sys.path.insert(0, str(BENCH.parent))
-    try:
-        import bench
-    finally:
-        sys.path.remove(str(BENCH.parent))
     calls, walls = [], iter([10.0, 5.0, 6.0, 9.0])  # in call order: round 0 j1, j2; round 1 j2, j1
 
     def case(dof, links, tmp, *extra, code_dir=None):
@@ -73,14 +81,10 @@ def test_bench_jobs_alternates_the_order_of_a_rounds_runs(monkeypatch, tmp_path)
     assert res["all_walls_s"] == {"1": [10.0, 9.0], "2": [5.0, 6.0]}
     assert res["speedup_rounds"] == [2.0, 1.5] and res["speedup"] == 1.8  # 9 / 5
     assert res["speedup_median_round"] == 2.0 and res["identical_export"] is True
+    assert res["of_ceiling_median_round"] == 1.2  # pair / (2 x --jobs 2): 12 / 10 and 12 / 12
 
 
-def test_best_case_takes_the_run_of_least_cpu_and_the_largest_rss(monkeypatch, tmp_path):
-    sys.path.insert(0, str(BENCH.parent))
-    try:
-        import bench
-    finally:
-        sys.path.remove(str(BENCH.parent))
+def test_best_case_takes_the_run_of_least_cpu_and_the_largest_rss(bench, monkeypatch, tmp_path):
     runs = iter([(3.0, 100.0), (2.0, 90.0), (2.5, 120.0)])  # (CPU s, peak RSS MiB)
 
     def case(dof, links, tmp, *extra, code_dir=None):
