@@ -287,23 +287,38 @@ def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]
             return None
         rowc, rhsc = bucket[0]
         x = rowc[c]
-        inv = 1 if x == 1 else P - 1 if x == P - 1 else pow(x, -1, P)
-        pivots[c] = (rowc, rhsc, inv)
+        pivots[c] = (rowc, rhsc)
         for ar, rr in bucket[1:]:
-            f = ar[c] * inv % P
+            # x * ar - ar[c] * rowc: a multiple of the row, without inverting the pivot
+            f = ar[c]
+            for i in ar:
+                ar[i] = ar[i] * x % P
             for i, y in rowc.items():
-                x = (ar.get(i, 0) - f * y) % P
-                if x:
-                    ar[i] = x
+                z = (ar.get(i, 0) - f * y) % P
+                if z:
+                    ar[i] = z
                 else:
                     del ar[i]
             if not ar:
                 return None
-            rr[:] = [(a - f * b) % P for a, b in zip(rr, rhsc)]
+            rr[:] = [(x * a - f * b) % P for a, b in zip(rr, rhsc)]
             buckets[min(ar)].append((ar, rr))
+    # every pivot's inverse from one modular inversion (Montgomery's batch trick): an inversion
+    # modulo the 61-bit prime costs about 30 multiplications
+    pre = [1] * (nu + 1)
+    for c in range(nu):
+        pre[c + 1] = pre[c] * pivots[c][0][c] % P
+    if not pre[nu]:  # (the pivots are non-zero residues of a prime: cannot happen)
+        return None
+    inv_all = pow(pre[nu], -1, P)
+    invs = [0] * nu
+    for c in range(nu - 1, -1, -1):
+        invs[c] = inv_all * pre[c] % P
+        inv_all = inv_all * pivots[c][0][c] % P
     sol: list = [None] * nu
     for c in range(nu - 1, -1, -1):
-        rowc, acc, inv = pivots[c]
+        rowc, acc = pivots[c]
+        inv = invs[c]
         for i, y in rowc.items():
             if i > c:
                 acc = [a - y * b for a, b in zip(acc, sol[i])]
@@ -329,8 +344,16 @@ def tsai_mod_rows(st: Structure, row_values: Sequence[int]) -> list[list[int]] |
 
 def det_mod(M: list[list[int]]) -> int:
     P = PRIME
+    n = len(M)
+    if n <= 3:  # the expansion: no modular inversion (each costs ~30 multiplications)
+        if n == 3:
+            (a, b, c), (d, e, f), (g, h, i) = M
+            return (a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)) % P
+        if n == 2:
+            (a, b), (c, d) = M
+            return (a * d - b * c) % P
+        return M[0][0] % P if n else 1
     a = [list(r) for r in M]
-    n = len(a)
     det = 1
     for c in range(n):
         piv = next((r for r in range(c, n) if a[r][c]), None)

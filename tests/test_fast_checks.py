@@ -12,7 +12,7 @@ from atlas import compose as C
 from atlas import enumerate as E
 from atlas.canonical import _encode, analyse
 from atlas.exprs import ratio_name, sample_value
-from atlas.kinematics import PRIME, sample_mod, to_mod, tsai_mod, tsai_mod_rows, tsai_numeric
+from atlas.kinematics import PRIME, det_mod, det_numeric, sample_mod, to_mod, tsai_mod, tsai_mod_rows, tsai_numeric
 from atlas.model import GRM
 from atlas.unitwise import unitwise_mod, unitwise_mod_rows, unitwise_numeric
 
@@ -68,6 +68,21 @@ def test_modular_checks_equal_exact_rationals(n, links):
         assert all(0 <= x < PRIME for row in want for x in row)
         seen += 1
     assert seen > 50
+
+
+@pytest.mark.parametrize("n", range(6))
+def test_det_mod_equals_the_exact_determinant_modulo_p(n):
+    # n <= 3 by the expansion, larger by elimination; singular matrices included
+    from fractions import Fraction
+
+    rng = random.Random(n)
+    for trial in range(200):
+        M = [[rng.choice([0, 0, 1, -1, rng.randrange(-9, 10), rng.randrange(PRIME)]) for _ in range(n)] for _ in range(n)]
+        if n > 1 and trial % 5 == 0:
+            M[-1] = [2 * x for x in M[0]]  # singular
+        want = to_mod(det_numeric([[Fraction(x) for x in r] for r in M]))
+        assert det_mod(M) == want
+        assert det_mod([[x % PRIME for x in r] for r in M]) == want
 
 
 def test_singular_system_is_refused_modulo_p():
