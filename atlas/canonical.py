@@ -143,7 +143,7 @@ def analyse_composed(grm: GRM, tree: tuple) -> Structure:
     make certain are kept (the primary chain, the inputs on the base, the link and gear counts,
     every gear pair's circuit); where one fails, analyse() names the fault."""
     base = grm.base
-    parent, plabel, depth, groups = tree
+    parent, plabel, depth, groups = tree[:4]
     if len(parent) != len(grm.turning_pairs):  # a link reached twice (compose refuses that)
         return analyse(grm)
     if len(depth) > MAX_LINKS or len(grm.gear_pairs) != len(depth) - 1 - grm.dof:
@@ -155,14 +155,74 @@ def analyse_composed(grm: GRM, tree: tuple) -> Structure:
     if len(inputs) != grm.dof or len(set(inputs)) != len(inputs) or any(parent.get(v) != base for v in inputs):
         return analyse(grm)
     seen = set()
-    circuits = []
     for j, k in grm.gear_pairs:
         pair = (j, k) if j < k else (k, j)
         if j == k or pair in seen or j not in depth or k not in depth:
             return analyse(grm)
         seen.add(pair)
-        circuits.append(_circuit(j, k, parent, plabel, depth, None))
+    n = grm.dof
+    hints = tree[4] if len(tree) > 4 and all(plabel.get(i) == _primary_axis(i) for i in range(1, n + 1)) else None
+    if hints is None:
+        circuits = [_circuit(j, k, parent, plabel, depth, None) for j, k in grm.gear_pairs]
+    else:
+        circuits, at = [], 0
+        gears = grm.gear_pairs
+        for t, off, aoff in hints:
+            ng = len(t.gears)
+            pairs = gears[at : at + ng]
+            own = _item_circuits(t, off, aoff, parent, plabel, n, pairs)
+            circuits += own if own is not None else [_circuit(j, k, parent, plabel, depth, None) for j, k in pairs]
+            at += ng
     return Structure(grm, parent, plabel, depth, groups, tuple(circuits))
+
+
+@lru_cache(maxsize=None)
+def _primary_axis(i: int) -> str:
+    return f"P{i}"
+
+
+@lru_cache(maxsize=None)
+def _created_axis(k: int) -> str:
+    return f"F{k}"
+
+
+def _item_circuits(t, off: int, aoff: int, parent: dict, plabel: dict, n: int, pairs: tuple) -> list | None:
+    """The circuits of an item's gear pairs ``pairs`` in a composition (``t``: its atlas.compose
+    template; ``off``, ``aoff``: the links and axes the items before it created), from the item's
+    own circuits renumbered, when they are its gear pairs renumbered and the composition hangs
+    every link the item created as the item alone does (the same pivot and axis, renumbered) on
+    the same primary chain: a circuit's path is then the same path renumbered. None otherwise
+    (or where the item alone has no such tree)."""
+    if t.tree is None:
+        return None
+    for v, pv, lab, k in t.own:
+        w = v + off
+        if parent.get(w) != (pv + off if pv > n else pv) or plabel.get(w) != (_created_axis(k + aoff) if k else lab):
+            return None
+    cache = t.circuits
+    out = cache.get(off)
+    if out is None:
+        own = cache.get("alone")
+        if own is None:
+            tp, ta, td = t.tree
+            try:
+                own = [_circuit(j, k, tp, ta, td, None) for j, k in t.gears]
+            except (GRMError, KeyError):  # named by the composition's own circuits
+                own = False
+            cache["alone"] = own
+        if own is False:
+            out = False
+        else:
+            def sh(v):
+                return v + off if v > n else v
+
+            out = [Circuit(sh(c.j), sh(c.k), sh(c.carrier), tuple((sh(v), x) for v, x in c.path_j),
+                           tuple((sh(v), x) for v, x in c.path_k)) for c in own]
+            out = (tuple((c.j, c.k) for c in out), out)
+        cache[off] = out
+    if out is False or out[0] != pairs:
+        return None
+    return out[1]
 
 
 def build_tree(base, links, turning_pairs):

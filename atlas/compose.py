@@ -134,7 +134,8 @@ class Composed:
     grm: GRM
     placements: tuple[tuple[Placement, ...], ...]  # per item, in chain order
     columns: tuple[Column, ...]
-    # (parent, axis, depth, groups) of the stars finish() hung: atlas.canonical.analyse_composed
+    # (parent, axis, depth, groups) of the stars finish() hung, and per item (its template, the
+    # links and the axes created before it): atlas.canonical.analyse_composed
     tree: tuple | None = field(default=None, compare=False, repr=False)
 
 
@@ -306,6 +307,14 @@ class _Template:
     inputs: tuple
     new_links: int
     new_axes: int
+    # The item's stars alone (parent, axis, depth), None where its primary chain is not hung as
+    # 0-1-..-n on axes P1..Pn; and (link, parent, axis, k) for each link it creates, k > 0 for an
+    # axis F<k>. Where a composition hangs these links alike (renumbered), the item's gear
+    # circuits are its own renumbered: atlas.canonical.analyse_composed reuses them.
+    tree: tuple | None = None
+    own: tuple = ()
+    # analyse_composed's cache: links created before the item -> its circuits so renumbered
+    circuits: dict = field(default_factory=dict, compare=False, repr=False)
 
 
 @lru_cache(maxsize=1 << 14)  # bounded: at 5-6 DOF there are 10^5 items
@@ -315,14 +324,25 @@ def _template(n: int, it: Item) -> _Template:
     _add_item(b, 0, it, placements, columns, inputs)
     edges = tuple((a, c, lab, int(lab[1:]) if lab.startswith("F") else 0) for a, c, lab in b.edges[n:])
     cols = tuple((c.input, c.end, c.role) for c in columns)
-    return _Template(edges, tuple(b.gears), placements[0], cols, tuple(inputs), b.next_link - (n + 1), b.next_axis)
+    tree, own = None, ()
+    try:
+        _grm, (parent, axis, depth, _stars) = b.finish_tree(inputs)
+    except GRMError:  # (a composition holding the item is refused alike)
+        pass
+    else:
+        if all(parent.get(i) == i - 1 and axis.get(i) == f"P{i}" for i in range(1, n + 1)) and all(
+            v in parent for v in range(n + 1, b.next_link)
+        ):
+            tree = (parent, axis, depth)
+            own = tuple((v, parent[v], axis[v], int(axis[v][1:]) if axis[v].startswith("F") else 0) for v in range(n + 1, b.next_link))
+    return _Template(edges, tuple(b.gears), placements[0], cols, tuple(inputs), b.next_link - (n + 1), b.next_axis, tree, own)
 
 
 def compose(n: int, items) -> Composed:
     """The GRM of a multiset of items, placed in order (each item from its cached template)."""
     b = _Builder(n)
     edges, gears = b.edges, b.gears
-    placements, columns, inputs = [], [], []
+    placements, columns, inputs, hints = [], [], [], []
     off = aoff = 0  # links and axes created by the items before
     for idx, it in enumerate(items):
         t = _template(n, it)
@@ -342,11 +362,12 @@ def compose(n: int, items) -> Composed:
             inputs += [v + off if v > n else v for v in t.inputs]
         for inp, end, role in t.columns:
             columns.append(Column(inp + off if inp > n else inp, end, idx, role))
+        hints.append((t, off, aoff))
         off += t.new_links
         aoff += t.new_axes
     b.next_link, b.next_axis = n + 1 + off, aoff
     grm, tree = b.finish_tree(inputs)
-    return Composed(n, tuple(items), grm, tuple(placements), tuple(columns), tree)
+    return Composed(n, tuple(items), grm, tuple(placements), tuple(columns), tree + (tuple(hints),))
 
 
 def describe(items, inputs) -> str:

@@ -159,6 +159,39 @@ def _built(n, edges, gears, inputs):
     return b.finish_tree(inputs)
 
 
+@pytest.mark.parametrize("n,links", [(2, 9), (3, 11)])
+def test_item_circuits_are_reused_only_where_the_composition_hangs_the_item_alike(n, links, monkeypatch):
+    """analyse_composed takes an item's gear circuits from its template, renumbered, where the
+    composition hangs the item's links as the item alone does: on every candidate here. Told
+    wrong offsets (links or axes), the check refuses the template and the circuits are walked
+    in the composition: the same Structure as analyse either way."""
+    import atlas.canonical as K
+
+    calls = {"reused": 0, "refused": 0}
+    real = K._item_circuits
+
+    def counting(*a):
+        r = real(*a)
+        calls["reused" if r is not None else "refused"] += 1
+        return r
+
+    monkeypatch.setattr(K, "_item_circuits", counting)
+    seen = 0
+    for items in _candidates(n, links):
+        comp = C.compose(n, items)
+        want = analyse(comp.grm)
+        assert K.analyse_composed(comp.grm, comp.tree) == want
+        hints = comp.tree[4]
+        if len(hints) > 1 and hints[1][1]:
+            wrong_links = tuple((t, off + 1, aoff) for t, off, aoff in hints[:1]) + hints[1:]
+            wrong_axes = tuple((t, off, aoff + 1) for t, off, aoff in hints)
+            for h in (wrong_links, wrong_axes, tuple((t, 0, 0) for t, _o, _a in hints)):
+                assert K.analyse_composed(comp.grm, comp.tree[:4] + (h,)) == want
+            seen += 1
+        assert K.analyse_composed(comp.grm, comp.tree[:4]) == want  # no templates: walked
+    assert seen > 50 and calls["reused"] > 0 and calls["refused"] > 0
+
+
 def test_structure_where_construction_does_not_make_it_valid_is_analysed_in_full():
     """What the builder's stars do not make certain (an input not on the base, a gear pair
     without a transfer vertex) gets analyse()'s result or its own error, never a shortcut."""
