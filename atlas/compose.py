@@ -338,6 +338,27 @@ def _template(n: int, it: Item) -> _Template:
     return _Template(edges, tuple(b.gears), placements[0], cols, tuple(inputs), b.next_link - (n + 1), b.next_axis, tree, own)
 
 
+@lru_cache(maxsize=1 << 15)  # bounded as _template; an item recurs at few offsets in a run
+def _placed(n: int, it: Item, off: int, aoff: int, idx: int) -> tuple:
+    """An item's template placed as the idx-th item after others that created ``off`` links and
+    ``aoff`` axes: (its template, turning pairs, gear pairs, placements, inputs, columns), all
+    renumbered (shared: callers must not change them)."""
+    t = _template(n, it)
+
+    def sh(v):
+        return v + off if v > n else v
+
+    edges = tuple((sh(a), sh(c), f"F{k + aoff}" if k else lab) for a, c, lab, k in t.edges)
+    gears = tuple((sh(j), sh(k)) for j, k in t.gears)
+    if off:
+        pls = tuple(Placement(pl.unit, pl.link, tuple([(loc, sh(v)) for loc, v in pl.links])) for pl in t.placements)
+    else:
+        pls = t.placements
+    inputs = tuple(sh(v) for v in t.inputs)
+    columns = tuple(Column(sh(inp), end, idx, role) for inp, end, role in t.columns)
+    return t, edges, gears, pls, inputs, columns
+
+
 def compose(n: int, items) -> Composed:
     """The GRM of a multiset of items, placed in order (each item from its cached template)."""
     b = _Builder(n)
@@ -345,23 +366,12 @@ def compose(n: int, items) -> Composed:
     placements, columns, inputs, hints = [], [], [], []
     off = aoff = 0  # links and axes created by the items before
     for idx, it in enumerate(items):
-        t = _template(n, it)
-        if off == 0 and aoff == 0:
-            edges += [(a, c, lab) for a, c, lab, _k in t.edges]
-            gears += t.gears
-            placements.append(t.placements)
-            inputs += t.inputs
-        else:
-            for a, c, lab, k in t.edges:
-                edges.append((a + off if a > n else a, c + off if c > n else c, f"F{k + aoff}" if k else lab))
-            gears += [(j + off if j > n else j, k + off if k > n else k) for j, k in t.gears]
-            placements.append(tuple(
-                Placement(pl.unit, pl.link, tuple([(loc, v + off if v > n else v) for loc, v in pl.links]))
-                for pl in t.placements
-            ))
-            inputs += [v + off if v > n else v for v in t.inputs]
-        for inp, end, role in t.columns:
-            columns.append(Column(inp + off if inp > n else inp, end, idx, role))
+        t, e, g, pls, ins, cols = _placed(n, it, off, aoff, idx)
+        edges += e
+        gears += g
+        placements.append(pls)
+        inputs += ins
+        columns += cols
         hints.append((t, off, aoff))
         off += t.new_links
         aoff += t.new_axes
