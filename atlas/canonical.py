@@ -445,23 +445,33 @@ def _encode(st: Structure):
     roles = _roles(st)
     links = st.links
     nl = len(links)
-    idx = {v: i for i, v in enumerate(links)}
     parent = st.parent
     thin = sorted(parent)  # one thin edge per non-base link (child)
     axes = sorted(st.groups)
     nt, nc = len(thin), len(st.circuits)
     nv = nl + nt + nc + len(axes)
     colours = [[] for _ in range(N_CLASSES)]
-    for v in links:
-        colours[roles[v]].append(idx[v])
     adj: dict[int, list[int]] = {}  # undirected: the edges listed from their non-link end only
     off = nl
-    for t, v in enumerate(thin):
-        adj[off + t] = [idx[v], idx[parent[v]]]
-    colours[CLASS_THIN] = list(range(off, off + nt))
-    off += nt
-    for t, c in enumerate(st.circuits):
-        adj[off + t] = [idx[c.j], idx[c.k]]
+    if links[0] == 0 and links[-1] == nl - 1:  # links 0..nl-1 (every composition): their own index
+        for v in links:
+            colours[roles[v]].append(v)
+        for t, v in enumerate(thin, off):
+            adj[t] = [v, parent[v]]
+        colours[CLASS_THIN] = list(range(off, off + nt))
+        off += nt
+        for t, c in enumerate(st.circuits, off):
+            adj[t] = [c.j, c.k]
+    else:
+        idx = {v: i for i, v in enumerate(links)}
+        for v in links:
+            colours[roles[v]].append(idx[v])
+        for t, v in enumerate(thin):
+            adj[off + t] = [idx[v], idx[parent[v]]]
+        colours[CLASS_THIN] = list(range(off, off + nt))
+        off += nt
+        for t, c in enumerate(st.circuits):
+            adj[off + t] = [idx[c.j], idx[c.k]]
     colours[CLASS_GEAR] = list(range(off, off + nc))
     off += nc
     axis_v = {a: off + t for t, a in enumerate(axes)}
@@ -576,25 +586,28 @@ def canonicalize(st: Structure) -> Canonical:
     label_map = {}
     for i, v in enumerate(g.primary[1:]):
         label_map[st.plabel[v]] = axis_name(i)
-    thin_new = sorted((new[st.parent[v]], new[v], st.plabel[v]) for v in st.parent)
+    parent, plabel = st.parent, st.plabel
+    thin_new = sorted([(new[parent[v]], new[v], plabel[v]) for v in parent])
     for _, _, lab in thin_new:
         if lab not in label_map:
             label_map[lab] = axis_name(len(label_map))
-    thin_new = tuple((a, b, label_map[lab]) for a, b, lab in thin_new)
+    thin_new = tuple([(a, b, label_map[lab]) for a, b, lab in thin_new])
     # Gear orientation: secondary before primary, then by number (so the last gear of an MTL
     # reads e_<primary>_<secondary>, as the paper writes it). okey: canonical links are 0..nl-1,
     # so secondary links keep their number and primary ones come after all of them.
     okey = [v + nl if v <= n else v for v in range(nl)]
-    gears = []
+    keyed = []
     flipped = set()
     for c in st.circuits:
         a, b = new[c.j], new[c.k]
-        if okey[a] < okey[b]:
-            gears.append((a, b))
+        ka, kb = okey[a], okey[b]
+        if ka < kb:
+            keyed.append((ka, kb, a, b))
         else:
-            gears.append((b, a))
+            keyed.append((kb, ka, b, a))
             flipped.add((b, a))
-    gears.sort(key=lambda p: (okey[p[0]], okey[p[1]]))
+    keyed.sort()  # by (okey, okey): okey is one-to-one, so the links never decide
+    gears = [(a, b) for _ka, _kb, a, b in keyed]
     order = sorted(range(n), key=lambda i: new[g.inputs[i]])
     inputs = tuple(new[g.inputs[i]] for i in order)
     cg = GRM(tuple(range(n + 1)), inputs, thin_new, tuple(gears), "")
