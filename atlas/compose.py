@@ -359,6 +359,12 @@ def _placed(n: int, it: Item, off: int, aoff: int, idx: int) -> tuple:
     return t, edges, gears, pls, inputs, columns
 
 
+def placed_alone(n: int, it: Item) -> tuple:
+    """(placements, gear pairs) of item ``it`` composed alone: those of compose(n, [it])."""
+    t = _template(n, it)
+    return t.placements, t.gears
+
+
 def compose(n: int, items) -> Composed:
     """The GRM of a multiset of items, placed in order (each item from its cached template)."""
     b = _Builder(n)

@@ -78,15 +78,14 @@ def _matrix(comp: Composed, gains, one, zero):
 
 def _columns(comp: Composed, gains, one, zero):
     """The columns of A, one per MTL of comp (of every item, even when comp is a single item)."""
-    return _columns_of_gains(comp, [[gains(pl) for pl in pls] for pls in comp.placements], one, zero)
+    return _columns_of_gains(comp.dof, comp.items, [[gains(pl) for pl in pls] for pls in comp.placements], one, zero)
 
 
-def _columns_of_gains(comp: Composed, item_gains, one, zero):
-    """The columns of A from the gains of every placement (item_gains[i][p]: the gain entries of
-    placement p of item i)."""
-    n = comp.dof
+def _columns_of_gains(n: int, items, item_gains, one, zero):
+    """The columns of A of an n-DOF composition of ``items`` from the gains of every placement
+    (item_gains[i][p]: the gain entries of placement p of item i)."""
     cols = []
-    for it, g in zip(comp.items, item_gains):
+    for it, g in zip(items, item_gains):
         if isinstance(it, Disjointed):
             col, acc = [zero] * n, one
             for r, gg in enumerate(g):
@@ -176,14 +175,15 @@ def _fr_gains(rename: dict):
 
 @lru_cache(maxsize=4096)  # bounded: at 4-5 DOF there are 10^5 items and a worker must stay small
 def _item_columns(n: int, item):
-    """An item composed alone and its column(s) of A as factored rational functions in that
-    composition's own numbering: computed once per process, renamed for every GRM holding it."""
-    from .compose import compose
-
+    """An item placed alone (its placements and gear pairs, atlas.compose.placed_alone) and its
+    column(s) of A as factored rational functions in that numbering: computed once per process,
+    renamed for every GRM holding it."""
+    from .compose import placed_alone
     from .ratfun import FR
 
-    local = compose(n, [item])
-    return local, _columns(local, _fr_gains({}), FR.const(1), FR.const(0))
+    placements, gear_pairs = placed_alone(n, item)
+    gains = _fr_gains({})
+    return placements, gear_pairs, _columns_of_gains(n, (item,), [[gains(pl) for pl in placements]], FR.const(1), FR.const(0))
 
 
 @lru_cache(maxsize=4096)
@@ -193,9 +193,9 @@ def _item_plans(n: int, item):
     pairs by local ratio name."""
     from .exprs import ratio_name
 
-    local, lcols = _item_columns(n, item)
-    links = tuple(v for pl in local.placements[0] for _a, v in pl.links)
-    pairs = tuple((ratio_name(j, k), j, k) for j, k in local.grm.gear_pairs)
+    placements, gear_pairs, lcols = _item_columns(n, item)
+    links = tuple(v for pl in placements for _a, v in pl.links)
+    pairs = tuple((ratio_name(j, k), j, k) for j, k in gear_pairs)
     return links, pairs, [[x.rename_plan() for x in col] for col in lcols]
 
 
@@ -309,7 +309,7 @@ def unitwise_mod_rows(comp: Composed, gear_values) -> list[list[int]]:
             g.append(_gains_mod(pl.unit, tuple(gear_values[pos : pos + k])))
             pos += k
         item_gains.append(g)
-    cols = _columns_of_gains(comp, item_gains, 1, 0)
+    cols = _columns_of_gains(comp.dof, comp.items, item_gains, 1, 0)
     n = comp.dof
     return [[cols[c][r] % PRIME for c in range(n)] for r in range(n)]
 

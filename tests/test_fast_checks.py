@@ -213,3 +213,15 @@ def test_structure_where_construction_does_not_make_it_valid_is_analysed_in_full
         with pytest.raises(GRMError) as short:
             analyse_composed(g, tree)
         assert str(short.value) == str(full.value)
+
+
+@pytest.mark.parametrize("n,budget", [(2, 7), (3, 9)])
+def test_an_item_placed_alone_is_its_composition_alone(n, budget):
+    """unitwise's per-item columns take the item's placements and gear pairs from its template:
+    those of compose(n, [item]), for every item."""
+    seen = 0
+    for info in E._items(n, budget, "published", "any"):
+        comp = C.compose(n, [info.item])
+        assert C.placed_alone(n, info.item) == (comp.placements[0], comp.grm.gear_pairs)
+        seen += 1
+    assert seen > 100
