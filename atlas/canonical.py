@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import pynauty
@@ -27,6 +27,19 @@ class Circuit:
     carrier: int
     path_j: tuple[tuple[int, int], ...]  # signed edge variables giving q_{j,c}: (link, +1/-1)
     path_k: tuple[tuple[int, int], ...]
+    # (link, a, b): the link's coefficient in q_{j,c} - e q_{k,c} is a - b e (derived from the
+    # paths once: a circuit is shared by the compositions holding its item, see _item_circuits)
+    terms: tuple = field(init=False, compare=False, repr=False)
+
+    def __post_init__(self):
+        ab: dict = {}
+        for v, s in self.path_j:
+            a, b = ab.get(v, (0, 0))
+            ab[v] = (a + s, b)
+        for v, s in self.path_k:
+            a, b = ab.get(v, (0, 0))
+            ab[v] = (a, b + s)
+        object.__setattr__(self, "terms", tuple([(v, a, b) for v, (a, b) in ab.items()]))
 
 
 @dataclass(frozen=True)

@@ -262,14 +262,10 @@ def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]
     buckets: list[list] = [[] for _ in range(nu)]
     for c, e in zip(circuits, row_values):
         # q_{j,c} - e q_{k,c} = 0 in the edge variables of the two paths: M t_unknown = -N t_driven
-        coef: dict = {}
-        for v, s in c.path_j:
-            coef[v] = coef.get(v, 0) + s
-        for v, s in c.path_k:
-            coef[v] = coef.get(v, 0) - s * e
         row: dict = {}
         rhs = [0] * nd
-        for v, x in coef.items():
+        for v, a, b in c.terms:
+            x = a - b * e
             i = col.get(v)
             if i is None:
                 rhs[dcol[v]] = -x % P
