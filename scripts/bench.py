@@ -42,6 +42,14 @@ What is measured:
    (default 3481a76, extracted with ``git archive`` into a temporary folder and put first on
    PYTHONPATH), in the same run: GRMs per CPU second of both, and whether the exports are
    byte-identical.
+10. reference (issue 12's two figures against one host): the issue measured the baseline commit
+   at "about 250 GRMs per CPU second" (3 DOF up to 12 links, 2,830 GRMs in about 11.3 CPU s) and
+   asks for 1,500 at 3 DOF up to 13 links: 6x. The largest 3-DOF throughput case of this code and
+   the baseline commit's 3:12 run in alternation, --repeat rounds, best of each by CPU s; the
+   ratio of their GRMs per CPU s is what this host's speed cancels from, and ``host_factor`` (the
+   baseline's CPU s over the issue's 11.3) says how much slower this host is than on the day the
+   issue was filed. The throughput line is given both ways: as measured, and as this ratio
+   against 6x (the same as the measured rate times the host factor against 1,500).
 """
 from __future__ import annotations
 
@@ -63,6 +71,8 @@ TARGETS = {
     "grms_per_s_per_core_3dof": 1500.0,  # issue 12: end to end into SQLite, 3 DOF up to 13 links
     "jobs2_speedup": 1.8,  # issue 12: on 3 DOF up to 14 links
 }
+# issue 12's baseline as it measured it: 3481a76, 3 DOF up to 12 links, 2,830 GRMs in ~11.3 CPU s
+ISSUE_REFERENCE = {"commit": "3481a76", "case": "3:12", "grms": 2830, "cpu_s": 11.3}
 
 FULL = dict(
     throughput="3:11,3:12,3:13,4:13,4:14",
@@ -77,6 +87,7 @@ FULL = dict(
     split_case="3:13",
     baseline_cases="3:12,3:13",
     baseline_commit="3481a76",
+    reference_case="3:12",  # the issue's own baseline case (ISSUE_REFERENCE)
 )
 QUICK = dict(
     throughput="3:9,3:10,4:12",
@@ -89,6 +100,7 @@ QUICK = dict(
     split_case="3:10",
     baseline_cases="3:10",
     baseline_commit="3481a76",
+    reference_case="3:9",
 )
 
 
@@ -234,6 +246,31 @@ def bench_before_after(cases, commit: str, tmp: Path) -> list[dict]:
             "new_grms_per_cpu_s": new["grms_per_cpu_s"], "cpu_ratio": round(old["cpu_s"] / new["cpu_s"], 2),
         })
     return rows
+
+
+def bench_reference(new_case: tuple[int, int], old_case: tuple[int, int], commit: str, tmp: Path, repeat: int) -> dict:
+    """This code's new_case and the baseline commit's old_case, alternated (the order flips each
+    round), ``repeat`` rounds, best of each by CPU s; see the docstring (10)."""
+    code = old_code(commit, tmp)
+    runs: dict[str, list[dict]] = {"new": [], "old": []}
+    for i in range(max(1, repeat)):
+        for who in (("new", "old") if i % 2 == 0 else ("old", "new")):
+            r = enumerate_case(*new_case, tmp) if who == "new" else enumerate_case(*old_case, tmp, code_dir=code)
+            Path(r.pop("db")).unlink(missing_ok=True)
+            runs[who].append(r)
+    new, old = (min(runs[k], key=lambda r: r["cpu_s"]) for k in ("new", "old"))
+    out = {
+        "new_case": f"{new_case[0]}:{new_case[1]}", "old_case": f"{old_case[0]}:{old_case[1]}", "commit": commit, "rounds": max(1, repeat),
+        "new_distinct": new["distinct"], "old_distinct": old["distinct"],
+        "new_cpu_s_runs": [r["cpu_s"] for r in runs["new"]], "old_cpu_s_runs": [r["cpu_s"] for r in runs["old"]],
+        "new_grms_per_cpu_s": new["grms_per_cpu_s"], "old_grms_per_cpu_s": old["grms_per_cpu_s"],
+        "ratio": round(new["grms_per_cpu_s"] / old["grms_per_cpu_s"], 2),
+    }
+    ref = ISSUE_REFERENCE
+    if commit == ref["commit"] and out["old_case"] == ref["case"] and old["distinct"] == ref["grms"]:
+        out["host_factor"] = round(old["cpu_s"] / ref["cpu_s"], 3)
+        out["at_issue_host_grms_per_cpu_s"] = round(new["grms_per_cpu_s"] * out["host_factor"], 1)
+    return out
 
 
 # ------------------------------------------------------------------ 1, 2: throughput and memory
@@ -535,6 +572,12 @@ def targets(res: dict) -> dict:
         out["grms_per_s_per_core_3dof"] = {"target": TARGETS["grms_per_s_per_core_3dof"], "case": f"3:{big['links']}",
                                            "measured_per_cpu_s": big["grms_per_cpu_s"], "measured_per_wall_s": big["grms_per_s"],
                                            "met": big["grms_per_cpu_s"] >= TARGETS["grms_per_s_per_core_3dof"]}
+    rf = res.get("reference")
+    if rf:
+        want = TARGETS["grms_per_s_per_core_3dof"] * ISSUE_REFERENCE["cpu_s"] / ISSUE_REFERENCE["grms"]  # 1,500 / 250: ~6x
+        out["grms_per_cpu_s_vs_issue_baseline"] = {
+            "target": round(want, 2), "measured": rf["ratio"], "case": rf["new_case"], "against": f"{rf['commit']} at {rf['old_case']}",
+            "host_factor": rf.get("host_factor"), "at_issue_host": rf.get("at_issue_host_grms_per_cpu_s"), "met": rf["ratio"] >= want}
     jb = res.get("jobs")
     if jb:
         out["jobs2_speedup"] = {"target": TARGETS["jobs2_speedup"], "measured": jb["speedup"], "median_round": jb["speedup_median_round"],
@@ -602,6 +645,17 @@ def report(res: dict) -> str:
             ["case", "distinct", "old cand.", "new cand.", "old CPU s", "new CPU s", "old GRMs/CPU s", "new GRMs/CPU s", "old/new CPU", "same export"],
             [[r["case"], r["distinct"], r["old_candidates"], r["new_candidates"], r["old_cpu_s"], r["new_cpu_s"], r["old_grms_per_cpu_s"],
               r["new_grms_per_cpu_s"], f"{r['cpu_ratio']}x", r["identical_export"]] for r in ba]))
+    rf = res.get("reference")
+    if rf:
+        host = (f"; the baseline took {min(rf['old_cpu_s_runs'])} CPU s where the issue measured {ISSUE_REFERENCE['cpu_s']}: this host "
+                f"is {rf['host_factor']}x slower, so this code's {rf['new_grms_per_cpu_s']} GRMs/CPU s are "
+                f"{rf['at_issue_host_grms_per_cpu_s']} at the issue's host speed") if "host_factor" in rf else ""
+        parts.append(f"\nreference: {rf['new_case']} with this code against {rf['old_case']} with {rf['commit']}, alternated, best of "
+                     f"{rf['rounds']} each by CPU s\n" + table(
+                         ["code", "case", "CPU s (runs)", "GRMs/CPU s"],
+                         [["this", rf["new_case"], " ".join(map(str, rf["new_cpu_s_runs"])), rf["new_grms_per_cpu_s"]],
+                          [rf["commit"], rf["old_case"], " ".join(map(str, rf["old_cpu_s_runs"])), rf["old_grms_per_cpu_s"]]])
+                     + f"\nratio {rf['ratio']}x (the issue's 250 -> 1,500 is 6x){host}")
     su = res.get("startup")
     if su:
         parts.append("\nstart-up (scripts/bench_startup.py)\n" + bench_startup.table(su))
@@ -643,6 +697,7 @@ def main(argv=None) -> int:
     ap.add_argument("--split-case", help="DOF:LINKS of the per-stage split (full: %s)" % FULL["split_case"])
     ap.add_argument("--baseline-cases", help="DOF:LINKS,... run with the old code too; empty: skip (full: %s)" % FULL["baseline_cases"])
     ap.add_argument("--baseline-commit", help="the old code's commit (default %s)" % FULL["baseline_commit"])
+    ap.add_argument("--reference-case", help="DOF:LINKS of the old code against the largest 3-DOF throughput case (full: %s)" % FULL["reference_case"])
     args = ap.parse_args(argv)
     cfg = dict(QUICK if args.quick else FULL)
     for k in cfg:
@@ -677,6 +732,9 @@ def main(argv=None) -> int:
         if cfg["baseline_cases"]:
             log(f"bench: before/after against {cfg['baseline_commit']}")
             res["before_after"] = bench_before_after(parse_cases(cfg["baseline_cases"]), cfg["baseline_commit"], tmp)
+            log(f"bench: reference, {big['dof']}:{big['links']} against {cfg['baseline_commit']} at {cfg['reference_case']}")
+            res["reference"] = bench_reference((big["dof"], big["links"]), parse_cases(cfg["reference_case"])[0], cfg["baseline_commit"],
+                                               tmp, cfg["repeat"])
         log("bench: start-up of the CLI")
         res["startup"] = bench_startup.measure(5 if args.quick else 15, old_code(cfg["baseline_commit"], tmp))
         log("bench: the writes' share")

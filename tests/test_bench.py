@@ -97,3 +97,35 @@ def test_best_case_takes_the_run_of_least_cpu_and_the_largest_rss(bench, monkeyp
     r = bench.best_case(3, 8, tmp_path, 3)
     assert (r["cpu_s"], r["peak_rss_mb"], r["runs"], r["cpu_s_runs"]) == (2.0, 120.0, 3, [3.0, 2.0, 2.5])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["2.0.sqlite"]  # the others' databases removed
+
+
+def test_bench_reference_alternates_and_normalises_by_the_issue_baseline(bench, monkeypatch, tmp_path):
+    """The reference section runs this code's case and the baseline's 3:12 in alternation, best
+    of each by CPU s; their ratio against the issue's 6x (250 -> 1,500 GRMs per CPU s), and how
+    much slower the host is than the issue's 11.3 CPU s for the baseline."""
+    calls = []
+    cpu = {"new": iter([6.5, 6.0]), "old": iter([22.6, 24.0])}
+
+    def case(dof, links, tmp, *extra, code_dir=None):
+        who = "old" if code_dir is not None else "new"
+        calls.append(who)
+        db = tmp / f"{len(calls)}.sqlite"
+        db.write_text("")
+        c = next(cpu[who])
+        n = 9205 if who == "new" else 2830
+        return {"cpu_s": c, "distinct": n, "grms_per_cpu_s": round(n / c, 1), "db": str(db)}
+
+    monkeypatch.setattr(bench, "enumerate_case", case)
+    monkeypatch.setattr(bench, "old_code", lambda commit, tmp: tmp)
+    r = bench.bench_reference((3, 13), (3, 12), "3481a76", tmp_path, 2)
+    assert calls == ["new", "old", "old", "new"]
+    assert r["new_cpu_s_runs"] == [6.5, 6.0] and r["old_cpu_s_runs"] == [22.6, 24.0]
+    assert r["new_grms_per_cpu_s"] == 1534.2 and r["old_grms_per_cpu_s"] == 125.2
+    assert r["ratio"] == 12.25 and r["host_factor"] == 2.0 and r["at_issue_host_grms_per_cpu_s"] == 3068.4
+    t = bench.targets({"reference": r})["grms_per_cpu_s_vs_issue_baseline"]
+    assert t["target"] == 5.99 and t["measured"] == 12.25 and t["met"] is True  # 1,500 / (2,830 / 11.3)
+    assert not list(tmp_path.glob("*.sqlite"))  # every run's database removed
+    # another case or commit: the ratio only, no host factor
+    cpu = {"new": iter([1.0]), "old": iter([2.0])}
+    r = bench.bench_reference((3, 10), (3, 9), "3481a76", tmp_path, 1)
+    assert "host_factor" not in r and r["ratio"] > 0
