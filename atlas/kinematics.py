@@ -238,8 +238,10 @@ def solve_mod(parent, circuits, driven: Sequence, values: dict) -> dict | None:
     return solve_mod_rows(parent, circuits, driven, [values[ratio_name(c.j, c.k)] for c in circuits])
 
 
-def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
-    """solve_mod with the ratio residue of each circuit given in circuit order.
+def _solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int], want: Sequence | None = None):
+    """solve_mod_rows for the links ``want`` only (None: every link): their solutions in that order
+    (a list), or the dict of every link; None if singular. Back-substitution runs only over the
+    unknowns those solutions depend on.
 
     Elimination on sparse rows: a circuit equation names only the links of its path (those of one
     item of a composition), so dense rows of every unknown would cost more than the elimination.
@@ -299,30 +301,57 @@ def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]
                 return None
             rr[:] = [(x * a - f * b) % P for a, b in zip(rr, rhsc)]
             buckets[min(ar)].append((ar, rr))
+    if want is None:
+        cols = range(nu - 1, -1, -1)
+    else:  # the unknowns the wanted ones depend on: a pivot row names only later columns
+        need, stack = set(), [col[v] for v in want if v in col]
+        while stack:
+            c = stack.pop()
+            if c not in need:
+                need.add(c)
+                stack += [i for i in pivots[c][0] if i > c and i not in need]
+        cols = sorted(need, reverse=True)
     # every pivot's inverse from one modular inversion (Montgomery's batch trick): an inversion
     # modulo the 61-bit prime costs about 30 multiplications
-    pre = [1] * (nu + 1)
-    for c in range(nu):
-        pre[c + 1] = pre[c] * pivots[c][0][c] % P
-    if not pre[nu]:  # (the pivots are non-zero residues of a prime: cannot happen)
+    pre, acc = [], 1
+    for c in cols:
+        pre.append(acc)
+        acc = acc * pivots[c][0][c] % P
+    if not acc:  # (the pivots are non-zero residues of a prime: cannot happen)
         return None
-    inv_all = pow(pre[nu], -1, P)
-    invs = [0] * nu
-    for c in range(nu - 1, -1, -1):
-        invs[c] = inv_all * pre[c] % P
+    inv_all = pow(acc, -1, P)
+    invs = {}
+    for t in range(len(cols) - 1, -1, -1):
+        c = cols[t]
+        invs[c] = inv_all * pre[t] % P
         inv_all = inv_all * pivots[c][0][c] % P
     sol: list = [None] * nu
-    for c in range(nu - 1, -1, -1):
+    for c in cols:
         rowc, acc = pivots[c]
-        inv = invs[c]
         for i, y in rowc.items():
             if i > c:
                 acc = [a - y * b for a, b in zip(acc, sol[i])]
+        inv = invs[c]
         sol[c] = [a * inv % P for a in acc]
+    if want is not None:
+        return [sol[col[v]] if v in col else [int(v == d) for d in driven] for v in want]
     out = {v: [int(v == d) for d in driven] for v in driven}
     for v in unknown:
         out[v] = sol[col[v]]
     return out
+
+
+def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
+    """solve_mod with the ratio residue of each circuit given in circuit order.
+
+    Elimination on sparse rows: a circuit equation names only the links of its path (those of one
+    item of a composition), so dense rows of every unknown would cost more than the elimination.
+    Rows are bucketed by their first unknown (the columns in link order); a column's pivot is the
+    first row of its bucket and only the other rows of that bucket need eliminating: the circuits
+    of an MTL form a chain, so the system is nearly triangular and little is eliminated."""
+    return _solve_mod_rows(parent, circuits, driven, row_values)
+
+
 
 
 def tsai_mod(st: Structure, values: dict) -> list[list[int]] | None:
@@ -332,10 +361,10 @@ def tsai_mod(st: Structure, values: dict) -> list[list[int]] | None:
 def tsai_mod_rows(st: Structure, row_values: Sequence[int]) -> list[list[int]] | None:
     """tsai_mod with the residue of each circuit's ratio in circuit (= gear pair) order."""
     g = st.grm
-    sol = solve_mod_rows(st.parent, st.circuits, g.primary[1:], row_values)
+    sol = _solve_mod_rows(st.parent, st.circuits, g.primary[1:], row_values, g.inputs)
     if sol is None:
         return None
-    return [[sol[inp][r] for inp in g.inputs] for r in range(g.dof)]
+    return [list(r) for r in zip(*sol)] if sol else []
 
 
 def det_mod(M: list[list[int]]) -> int:

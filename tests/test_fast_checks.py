@@ -225,3 +225,24 @@ def test_an_item_placed_alone_is_its_composition_alone(n, budget):
         assert C.placed_alone(n, info.item) == (comp.placements[0], comp.grm.gear_pairs)
         seen += 1
     assert seen > 100
+
+
+def test_solving_for_some_links_gives_their_part_of_the_full_solution():
+    """Tsai modulo p for the wanted links only (back-substitution over what they depend on)
+    gives the same vectors as the full solve, for any choice of wanted links."""
+    from atlas.kinematics import _solve_mod_rows, solve_mod_rows
+
+    rng = random.Random(5)
+    seen = 0
+    for items in _candidates(3, 10):
+        comp = C.compose(3, items)
+        st = analyse(comp.grm)
+        vals = [sample_mod(ratio_name(j, k), 3) for j, k in comp.grm.gear_pairs]
+        driven = comp.grm.primary[1:]
+        full = solve_mod_rows(st.parent, st.circuits, driven, vals)
+        links = sorted(full)
+        for want in (comp.grm.inputs, rng.sample(links, rng.randint(1, len(links))), links):
+            got = _solve_mod_rows(st.parent, st.circuits, driven, vals, want)
+            assert got == [full[v] for v in want]
+        seen += 1
+    assert seen > 50
