@@ -304,13 +304,16 @@ def _solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int
     if want is None:
         cols = range(nu - 1, -1, -1)
     else:  # the unknowns the wanted ones depend on: a pivot row names only later columns
-        need, stack = set(), [col[v] for v in want if v in col]
-        while stack:
-            c = stack.pop()
-            if c not in need:
-                need.add(c)
-                stack += [i for i in pivots[c][0] if i > c and i not in need]
-        cols = sorted(need, reverse=True)
+        need = [False] * nu
+        for v in want:
+            i = col.get(v)
+            if i is not None:
+                need[i] = True
+        for c in range(nu):
+            if need[c]:
+                for i in pivots[c][0]:
+                    need[i] = True
+        cols = [c for c in range(nu - 1, -1, -1) if need[c]]
     # every pivot's inverse from one modular inversion (Montgomery's batch trick): an inversion
     # modulo the 61-bit prime costs about 30 multiplications
     pre, acc = [], 1
