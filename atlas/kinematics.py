@@ -25,17 +25,8 @@ class SingularError(GRMError):
 
 def _rows(circuits: Sequence[Circuit]):
     """Each circuit as {link: (a, b)} meaning coefficient a + b * e on t_link, and its ratio name."""
-    rows = []
-    for c in circuits:
-        coef: dict = {}
-        for v, s in c.path_j:
-            a, b = coef.get(v, (0, 0))
-            coef[v] = (a + s, b)
-        for v, s in c.path_k:
-            a, b = coef.get(v, (0, 0))
-            coef[v] = (a, b - s)
-        rows.append(({v: ab for v, ab in coef.items() if ab != (0, 0)}, ratio_name(c.j, c.k)))
-    return rows
+    # (Circuit.terms gives a - b e: the same coefficients, the sign of b turned)
+    return [({v: (a, -b) for v, a, b in c.terms if a or b}, ratio_name(c.j, c.k)) for c in circuits]
 
 
 def _split(parent, driven):
