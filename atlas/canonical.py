@@ -27,7 +27,7 @@ class Circuit:
     carrier: int
     path_j: tuple[tuple[int, int], ...]  # signed edge variables giving q_{j,c}: (link, +1/-1)
     path_k: tuple[tuple[int, int], ...]
-    # (link, a, b): the link's coefficient in q_{j,c} - e q_{k,c} is a - b e (derived from the
+    # (link, a, b): the link's coefficient in q_{j,c} - e q_{k,c} is a + b e (derived from the
     # paths once: a circuit is shared by the compositions holding its item, see _item_circuits)
     terms: tuple = field(init=False, compare=False, repr=False)
 
@@ -38,7 +38,7 @@ class Circuit:
             ab[v] = (a + s, b)
         for v, s in self.path_k:
             a, b = ab.get(v, (0, 0))
-            ab[v] = (a, b + s)
+            ab[v] = (a, b - s)
         object.__setattr__(self, "terms", tuple([(v, a, b) for v, (a, b) in ab.items()]))
 
 
@@ -466,25 +466,16 @@ def _encode(st: Structure):
     colours = [[] for _ in range(N_CLASSES)]
     adj: dict[int, list[int]] = {}  # undirected: the edges listed from their non-link end only
     off = nl
-    if links[0] == 0 and links[-1] == nl - 1:  # links 0..nl-1 (every composition): their own index
-        for v in links:
-            colours[roles[v]].append(v)
-        for t, v in enumerate(thin, off):
-            adj[t] = [v, parent[v]]
-        colours[CLASS_THIN] = list(range(off, off + nt))
-        off += nt
-        for t, c in enumerate(st.circuits, off):
-            adj[t] = [c.j, c.k]
-    else:
-        idx = {v: i for i, v in enumerate(links)}
-        for v in links:
-            colours[roles[v]].append(idx[v])
-        for t, v in enumerate(thin):
-            adj[off + t] = [idx[v], idx[parent[v]]]
-        colours[CLASS_THIN] = list(range(off, off + nt))
-        off += nt
-        for t, c in enumerate(st.circuits):
-            adj[off + t] = [idx[c.j], idx[c.k]]
+    # links 0..nl-1 (every composition) are their own index
+    idx = range(nl) if links[0] == 0 and links[-1] == nl - 1 else {v: i for i, v in enumerate(links)}
+    for v in links:
+        colours[roles[v]].append(idx[v])
+    for t, v in enumerate(thin, off):
+        adj[t] = [idx[v], idx[parent[v]]]
+    colours[CLASS_THIN] = list(range(off, off + nt))
+    off += nt
+    for t, c in enumerate(st.circuits, off):
+        adj[t] = [idx[c.j], idx[c.k]]
     colours[CLASS_GEAR] = list(range(off, off + nc))
     off += nc
     axis_v = {a: off + t for t, a in enumerate(axes)}

@@ -317,12 +317,17 @@ class _Template:
     circuits: dict = field(default_factory=dict, compare=False, repr=False)
 
 
+def _created_index(label: str) -> int:
+    """k of an axis F<k> a placement created (_Builder.new_axis), else 0."""
+    return int(label[1:]) if label.startswith("F") else 0
+
+
 @lru_cache(maxsize=1 << 14)  # bounded: at 5-6 DOF there are 10^5 items
 def _template(n: int, it: Item) -> _Template:
     b = _Builder(n)
     placements, columns, inputs = [], [], []
     _add_item(b, 0, it, placements, columns, inputs)
-    edges = tuple((a, c, lab, int(lab[1:]) if lab.startswith("F") else 0) for a, c, lab in b.edges[n:])
+    edges = tuple((a, c, lab, _created_index(lab)) for a, c, lab in b.edges[n:])
     cols = tuple((c.input, c.end, c.role) for c in columns)
     tree, own = None, ()
     try:
@@ -330,11 +335,11 @@ def _template(n: int, it: Item) -> _Template:
     except GRMError:  # (a composition holding the item is refused alike)
         pass
     else:
-        if all(parent.get(i) == i - 1 and axis.get(i) == f"P{i}" for i in range(1, n + 1)) and all(
+        if all(parent.get(i) == i - 1 and axis.get(i) == b.axis(i) for i in range(1, n + 1)) and all(
             v in parent for v in range(n + 1, b.next_link)
         ):
             tree = (parent, axis, depth)
-            own = tuple((v, parent[v], axis[v], int(axis[v][1:]) if axis[v].startswith("F") else 0) for v in range(n + 1, b.next_link))
+            own = tuple((v, parent[v], axis[v], _created_index(axis[v])) for v in range(n + 1, b.next_link))
     return _Template(edges, tuple(b.gears), placements[0], cols, tuple(inputs), b.next_link - (n + 1), b.next_axis, tree, own)
 
 

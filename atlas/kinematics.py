@@ -25,8 +25,7 @@ class SingularError(GRMError):
 
 def _rows(circuits: Sequence[Circuit]):
     """Each circuit as {link: (a, b)} meaning coefficient a + b * e on t_link, and its ratio name."""
-    # (Circuit.terms gives a - b e: the same coefficients, the sign of b turned)
-    return [({v: (a, -b) for v, a, b in c.terms if a or b}, ratio_name(c.j, c.k)) for c in circuits]
+    return [({v: (a, b) for v, a, b in c.terms if a or b}, ratio_name(c.j, c.k)) for c in circuits]
 
 
 def _split(parent, driven):
@@ -258,7 +257,7 @@ def _solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int
         row: dict = {}
         rhs = [0] * nd
         for v, a, b in c.terms:
-            x = a - b * e
+            x = a + b * e
             i = col.get(v)
             if i is None:
                 rhs[dcol[v]] = -x % P
@@ -336,16 +335,9 @@ def _solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int
 
 
 def solve_mod_rows(parent, circuits, driven: Sequence, row_values: Sequence[int]) -> dict | None:
-    """solve_mod with the ratio residue of each circuit given in circuit order.
-
-    Elimination on sparse rows: a circuit equation names only the links of its path (those of one
-    item of a composition), so dense rows of every unknown would cost more than the elimination.
-    Rows are bucketed by their first unknown (the columns in link order); a column's pivot is the
-    first row of its bucket and only the other rows of that bucket need eliminating: the circuits
-    of an MTL form a chain, so the system is nearly triangular and little is eliminated."""
+    """solve_mod with the ratio residue of each circuit given in circuit order: every link's
+    solution (how: _solve_mod_rows)."""
     return _solve_mod_rows(parent, circuits, driven, row_values)
-
-
 
 
 def tsai_mod(st: Structure, values: dict) -> list[list[int]] | None:
