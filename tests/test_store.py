@@ -647,6 +647,7 @@ def test_record_dumps_is_dumps_for_every_float_free_value(value):
 
 def test_record_dumps_falls_back_where_orjson_differs():
     assert record_dumps({"b": "é", "a": 1}) == '{"a":1,"b":"\\u00e9"}'  # json escapes non-ASCII
+    assert record_dumps(["\x7f"]) == '["\\u007f"]'  # and DEL, which is ASCII (hypothesis found it)
     assert record_dumps({"x": 2**64}) == '{"x":18446744073709551616}'  # beyond orjson's integers
     assert record_dumps({2: "a", 10: "b"}) == '{"2":"a","10":"b"}'  # int keys: json sorts them as ints
 
