@@ -1,0 +1,216 @@
+"""One gear-train request, as the CLI and the Python API make it: parse the option texts, build
+what the structure matrix must meet, search, and give the result with its JSON form
+(docs/GEARS.md). The command ``grm-atlas gears`` only parses its arguments, calls :func:`run` and
+prints."""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Callable, Sequence
+
+from ..canonical import analyse
+from ..exprs import parse_number
+from ..kinematics import check_solvable, tsai_matrix
+from ..model import GRM, GRMError
+from ..pattern import parse_pattern
+from .model import DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, fr, parse_teeth, train_of
+from .solve import (MAX_GEOMETRIES, Options, Result, best_per_geometry, diagnose, geometries, search,
+                    spec_for_jump_overs, specs_for_pattern)
+
+_NUMBER = re.compile(r"-?\d{1,12}(/\d{1,12}|\.\d{1,12})?")
+
+
+def _jump_over(items) -> list[tuple[int, int]]:
+    out = []
+    for it in items:
+        m = re.fullmatch(r"\s*(\d{1,4})\s*:\s*(-?\d{1,9})\s*", it)
+        if not m:
+            raise GRMError(f"--jump-over {it!r}: write JOINT:INPUT, e.g. 2:5 (joint 2, input link 5)")
+        out.append((int(m.group(1)), int(m.group(2))))
+    if len(set(out)) != len(out):
+        raise GRMError("--jump-over: the same entry is given twice")
+    return out
+
+
+def _share(items) -> tuple[str, tuple]:
+    mode, forced = "auto", []
+    for it in items:
+        t = it.strip()
+        if t in ("auto", "none"):
+            mode = t
+            continue
+        m = re.fullmatch(r"(-?\d{1,9})\s*:\s*(-?\d{1,9}(?:\s*,\s*-?\d{1,9})+)", t)
+        if not m:
+            raise GRMError(f"--share {it!r}: write auto, none or LINK:PARTNER,PARTNER (e.g. 6:7,9)")
+        partners = tuple(int(x) for x in m.group(2).split(","))
+        if len(set(partners)) != len(partners):
+            raise GRMError(f"--share {it!r}: a partner is repeated")
+        forced.append((int(m.group(1)), partners))
+    return mode, tuple(forced)
+
+
+def _gains(items, inputs, n) -> tuple:
+    out = []
+    for it in items:
+        m = re.fullmatch(r"\s*(\d{1,4})\s*,\s*(-?\d{1,9})\s*=\s*(\S+)\s*", it)
+        if not m:
+            raise GRMError(f"--gain {it!r}: write ROW,COL=VALUE: joint, input link, exact value (e.g. 3,5=-1/2)")
+        row, col, val = int(m.group(1)), int(m.group(2)), m.group(3)
+        if not 1 <= row <= n:
+            raise GRMError(f"--gain {it!r}: joint {row} is not 1..{n}")
+        if col not in inputs:
+            raise GRMError(f"--gain {it!r}: link {col} is not an input (inputs: {', '.join(map(str, inputs))})")
+        if not _NUMBER.fullmatch(val):
+            raise GRMError(f"--gain {it!r}: {val!r} is not an exact number such as 3/2 or -0.5 (at most 12 digits a part)")
+        v = parse_number(val, f"--gain {it}")
+        if v == 0:
+            raise GRMError(f"--gain {it!r}: a zero gain is a jump-over: use --pattern or --jump-over")
+        out.append((row - 1, inputs.index(col), v))
+    if len({(r, c) for r, c, _ in out}) != len(out):
+        raise GRMError("--gain: the same entry is given twice")
+    return tuple(out)
+
+
+def _geometry(train, spur, bevel) -> tuple:
+    fixed = {}
+    names = {(g.carrier, g.axes): g.index for g in train.groups}
+    have = "; ".join(f"{g.carrier}:{','.join(g.axes)}" for g in train.groups)
+    for opt, items, is_bevel in (("--spur", spur, False), ("--bevel", bevel, True)):
+        for it in items:
+            m = re.fullmatch(r"\s*(-?\d{1,9})\s*:\s*(\w{1,64})\s*,\s*(\w{1,64})\s*", it)
+            if not m:
+                raise GRMError(f"{opt} {it!r}: write CARRIER:AXIS,AXIS, e.g. 5:a,d")
+            key = (int(m.group(1)), tuple(sorted((m.group(2), m.group(3)))))
+            if key not in names:
+                raise GRMError(f"{opt} {it!r}: no gear pairs between these axes on this carrier (groups: {have})")
+            g = names[key]
+            if fixed.get(g, is_bevel) != is_bevel:
+                raise GRMError(f"{opt} {it!r}: the group is also given the other geometry")
+            fixed[g] = is_bevel
+    return tuple(sorted(fixed.items()))
+
+
+
+@dataclass
+class GearsResult:
+    """What one request found: the ranked designs, the count, the best design per geometry."""
+
+    label: str
+    grm: GRM
+    train: object
+    what: str
+    specs: list
+    opts: Options
+    result: Result
+    per_geometry: list = field(default_factory=list)  # (geometry, Found | None)
+    geometry_note: str | None = None
+
+    @property
+    def found(self):
+        return self.result.found
+
+    @property
+    def notes(self) -> list[str]:
+        return list(self.result.notes)
+
+    def count_text(self) -> str:
+        res = self.result
+        return f"{len(res.found)} of {res.total}" if res.exhausted else f"{len(res.found)} of at least {res.total}"
+
+    def to_json(self) -> dict:
+        train, opts, res = self.train, self.opts, self.result
+        out = {
+            "target": self.label,
+            "inputs": list(self.grm.inputs),
+            "request": self.what,
+            "options": {"teeth": list(opts.teeth), "max_idlers": opts.max_idlers, "share": opts.share,
+                        "forced_shares": [[l, list(p)] for l, p in opts.forced], "gain_tolerance": fr(opts.gain_tolerance)},
+            "groups": [{"carrier": g.carrier, "axes": list(g.axes), "pairs": [list(train.pairs[i].links) for i in g.pairs]}
+                       for g in train.groups],
+            "count": {"shown": len(res.found), "at_least": res.total, "exact": res.exhausted,
+                      "arrangements": res.arrangements, "unsettled_arrangements": res.unsettled},
+            "designs": [design_json(train, f) for f in res.found],
+            "best_per_geometry": [{"geometry": geometry_json(train, b), "design": design_json(train, f) if f else None}
+                                  for b, f in self.per_geometry],
+        }
+        if self.geometry_note:
+            out["per_geometry_note"] = self.geometry_note
+        return out
+
+
+def design_json(train, f) -> dict:
+    return dict(f.design.to_json(train), columns=list(f.spec.columns), conditions=[jo.condition for jo in f.spec.zeros])
+
+
+def geometry_json(train, bevel) -> list[dict]:
+    return [{"carrier": g.carrier, "axes": list(g.axes), "kind": "bevel" if bevel[g.index] else "spur"} for g in train.groups]
+
+
+def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_over: Sequence[str] = (),
+        teeth: str | None = None, max_idlers: int = DEFAULT_MAX_IDLERS, share: Sequence[str] = (),
+        spur: Sequence[str] = (), bevel: Sequence[str] = (), gains: Sequence[str] = (), gain_tolerance: str = "0",
+        limit: int = DEFAULT_LIMIT, per_geometry: bool = True,
+        progress: Callable[[str], None] | None = None) -> GearsResult:
+    """The gear trains that make ``grm``'s structure matrix meet ``pattern`` (or the ``jump_over``
+    items ``JOINT:INPUT``), ranked and each checked exactly. The option texts are those of
+    ``grm-atlas gears``; a bad one, or a request with no design, raises :class:`GRMError` with the
+    command's one-line message."""
+    if (pattern is None) == (not jump_over):
+        raise GRMError("give a pattern or jump-over items JOINT:INPUT (one of them)")
+    label = label or grm.name or "GRM"
+    st = analyse(grm)
+    check_solvable(st)
+    A = tsai_matrix(st)
+    inputs = list(grm.inputs)
+    train = train_of(st)
+    tol_text = gain_tolerance.strip()
+    if not _NUMBER.fullmatch(tol_text):
+        raise GRMError(f"--gain-tolerance {gain_tolerance!r} is not an exact number such as 0.01")
+    tol = parse_number(tol_text, "--gain-tolerance")
+    if tol < 0 or tol > 1000:
+        raise GRMError("--gain-tolerance must be between 0 and 1000")
+    mode, forced = _share(share)
+    for link, partners in forced:
+        mesh = {e.partner for e in train.ends_of(link)}
+        if not mesh:
+            raise GRMError(f"--share {link}:...: link {link} carries no gear")
+        bad = [p for p in partners if p not in mesh]
+        if bad:
+            raise GRMError(f"--share {link}:{','.join(map(str, partners))}: link {link} does not mesh with {bad[0]} (it meshes {', '.join(map(str, sorted(mesh)))})")
+        if len({e.axis for e in train.ends_of(link) if e.partner in partners}) > 1:
+            raise GRMError(f"--share {link}:{','.join(map(str, partners))}: these gears of link {link} turn about different axes")
+    opts = Options(parse_teeth(teeth), max_idlers, mode, forced, tol, limit, _geometry(train, spur, bevel))
+    if pattern is not None:
+        pat = parse_pattern(pattern, grm.dof)
+        specs = specs_for_pattern(A, inputs, pat)
+        if not specs:
+            raise GRMError(f"{label} cannot realise the pattern {pat}: no column assignment meets it (structural zeros and jump-over conditions)")
+        what = f"pattern {pat}"
+    else:
+        specs = [spec_for_jump_overs(A, inputs, _jump_over(jump_over))]
+        what = "jump-over " + ", ".join(jump_over)
+    gains_t = _gains(gains, inputs, grm.dof)
+    specs = [type(s)(s.zeros, s.nonzero, gains_t, s.columns) for s in specs]
+    for r, c, v in gains_t:
+        if any(jo.joint - 1 == r and jo.column == c for s in specs for jo in s.zeros):
+            raise GRMError(f"--gain {r + 1},{inputs[c]}: that entry is made zero by the jump-over")
+        if A[r, c] == 0:
+            raise GRMError(f"--gain {r + 1},{inputs[c]}: entry A[{r + 1}, input {inputs[c]}] is zero for every gear train")
+        if A[r, c].is_number and Fraction(str(A[r, c])) != v and tol == 0:
+            raise GRMError(f"--gain {r + 1},{inputs[c]}={fr(v)}: entry A[{r + 1}, input {inputs[c]}] is {A[r, c]} for every gear train")
+    res = search(train, A, specs, opts)
+    if not res.found:
+        if res.discarded:
+            raise GRMError(f"no design passed the exact check ({res.discarded} solver designs failed it)")
+        raise GRMError(diagnose(train, A, specs, opts))
+    geo_note = None
+    per_geo = []
+    if per_geometry:
+        n_geo = len(geometries(train, opts))
+        if n_geo > MAX_GEOMETRIES:
+            geo_note = (f"{n_geo} geometries are open, more than the {MAX_GEOMETRIES} summarised: "
+                        "fix some groups with --spur/--bevel")
+        elif n_geo > 1:
+            per_geo = best_per_geometry(train, A, specs, opts)
+    return GearsResult(label, grm, train, what, specs, opts, res, per_geo, geo_note)
