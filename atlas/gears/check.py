@@ -16,8 +16,9 @@ from ..model import GRMError
 from .model import RING_MIN_DIFF, Design, Train, geometry_ok
 
 CHECKS = (
-    "teeth_in_bounds", "kinds_follow_geometry", "signs_follow_kinds", "ring_clearance", "centre_distances",
-    "shared_gears", "required_zeros", "conditions_hold", "side_conditions", "nonzero_entries", "det_nonzero", "gains", "gain_rank",
+    "teeth_in_bounds", "kinds_follow_geometry", "signs_follow_kinds", "ring_clearance", "modules", "centre_distances",
+    "lengths", "shared_gears", "required_zeros", "conditions_hold", "side_conditions", "nonzero_entries", "det_nonzero",
+    "gains", "gain_rank",
 )
 
 
@@ -38,7 +39,8 @@ def check_design(train: Train, A: sympy.Matrix, spec, opts, d: Design) -> dict[s
     pds = d.pairs
     gears_teeth = [g.teeth for g in d.gears]
     out["teeth_in_bounds"] = all(lo <= n <= hi for pd in pds for n in pd.teeth) and all(lo <= n <= hi for n in gears_teeth) and all(
-        0 <= pd.idlers <= opts.max_idlers for pd in pds
+        0 <= pd.idlers <= opts.max_idlers and len(pd.idler_teeth) == pd.idlers and all(lo <= n <= hi for n in pd.idler_teeth)
+        for pd in pds
     )
     # one geometry per group, and parallelism transitive across groups
     bevel = []
@@ -66,12 +68,25 @@ def check_design(train: Train, A: sympy.Matrix, spec, opts, d: Design) -> dict[s
         else:
             ring &= pd.ring is None
     out["ring_clearance"] = ring
+    # every gear and its pairs in one module of the series
+    series = set(opts.modules)
+    mod = all(pd.module in series for pd in pds) and all(g.module in series for g in d.gears)
+    for g in d.gears:
+        mod &= all(pds[train.ends[e].pair].module == g.module for e in g.ends)
+    out["modules"] = bool(mod)
+    # idler-free spur pairs of a group: m (N_j +- N_k) / 2 is the group's centre distance, in mm
     cd = True
     for g in train.groups:
-        free = {pds[i].centre_distance for i in g.pairs if pds[i].kind != "bevel" and pds[i].idlers == 0}
-        cd &= len(free) <= 1
-    out["centre_distances"] = cd
-    out["shared_gears"] = _shared_ok(train, d)
+        if pds[g.pairs[0]].kind == "bevel":
+            continue
+        a = d.centre_distances.get(g.index)
+        cd &= a is not None and a > 0
+        for i in g.pairs:
+            if pds[i].kind != "bevel" and pds[i].idlers == 0:
+                cd &= a == pds[i].module * pds[i].centre_distance / 2
+    out["centre_distances"] = bool(cd)
+    out["lengths"] = all(d.centre_distances.get(g) == a for g, a in opts.lengths)
+    out["shared_gears"] = _shared_ok(train, d, opts.shaft_angle)
     ratios = d.ratios()
     try:
         M = evaluate(A, ratios)
@@ -98,7 +113,7 @@ def check_design(train: Train, A: sympy.Matrix, spec, opts, d: Design) -> dict[s
     return out
 
 
-def _shared_ok(train: Train, d: Design) -> bool:
+def _shared_ok(train: Train, d: Design, shaft_angle=90) -> bool:
     pds = d.pairs
     seen = set()
     teeth_of_end = {}
@@ -122,15 +137,25 @@ def _shared_ok(train: Train, d: Design) -> bool:
         if kinds[0] == "bevel":
             if len({train.groups[train.pairs[e.pair].group].carrier for e in ends}) != 1:
                 return False  # one pitch cone: the pairs of one carrier only
-            # one pitch cone at 90 degrees: equal partner teeth; two coaxial partners from opposite sides
-            if len({teeth_of_end[e.index ^ 1] for e in ends}) != 1:
-                return False
+            # one pitch cone: partners on one side have equal teeth; two coaxial partners mesh from
+            # opposite sides (opposite signs), their teeth N_b - N_a = +-2 cos(S) N_L
+            two_cos = {90: 0, 60: 1, 120: -1}.get(shaft_angle)
             by_group: dict[int, list] = {}
             for e in ends:
-                by_group.setdefault(train.pairs[e.pair].group, []).append(pds[e.pair].sign)
-            for signs in by_group.values():
-                if len(signs) > 2 or (len(signs) == 2 and signs[0] == signs[1]):
+                by_group.setdefault(train.pairs[e.pair].group, []).append(e)
+            sides = []
+            for es in by_group.values():
+                if len(es) > 2:
                     return False
+                if len(es) == 2:
+                    if pds[es[0].pair].sign == pds[es[1].pair].sign or two_cos is None:
+                        return False
+                    na, nb = teeth_of_end[es[0].index ^ 1], teeth_of_end[es[1].index ^ 1]
+                    if abs(na - nb) != abs(two_cos) * g.teeth:
+                        return False
+                sides.append(min(teeth_of_end[e.index ^ 1] for e in es))
+            if len(set(sides)) > 1:
+                return False
         else:
             rings = {pds[e.pair].ring == g.link for e in ends}
             if len(rings) != 1:

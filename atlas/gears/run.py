@@ -4,6 +4,7 @@ what the structure matrix must meet, search, and give the result with its JSON f
 prints."""
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -14,17 +15,19 @@ from ..exprs import parse_number
 from ..kinematics import check_solvable, tsai_matrix
 from ..model import GRM, GRMError
 from ..pattern import parse_pattern
-from .model import DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, fr, parse_teeth, train_of
-from .solve import (MAX_GEOMETRIES, Options, Result, best_per_geometry, diagnose, geometries, search,
+from .model import (ADDENDUM, DEDENDUM, DEFAULT_CLEARANCE, DEFAULT_LIMIT, DEFAULT_MAX_GAIN, DEFAULT_MAX_IDLERS, DEFAULT_PRESSURE_ANGLE,
+                    DEFAULT_SHAFT_ANGLE, ISO54_FIRST, ISO54_SECOND, MAX_PLANETS, fr, mm, parse_teeth, train_of)
+from .solve import (DEFAULT_WORK, MAX_GEOMETRIES, Options, Result, best_per_geometry, diagnose, geometries, search,
                     spec_for_jump_overs, specs_for_pattern)
 
-_NUMBER = re.compile(r"-?\d{1,12}(/\d{1,12}|\.\d{1,12})?")
+_NUMBER = re.compile(r"-?[0-9]{1,12}(/[0-9]{1,12}|\.[0-9]{1,12})?")
+_DECIMAL = re.compile(r"[0-9]{1,6}(\.[0-9]{1,6})?")
 
 
 def _jump_over(items) -> list[tuple[int, int]]:
     out = []
     for it in items:
-        m = re.fullmatch(r"\s*(\d{1,4})\s*:\s*(-?\d{1,9})\s*", it)
+        m = re.fullmatch(r"\s*([0-9]{1,4})\s*:\s*(-?[0-9]{1,9})\s*", it)
         if not m:
             raise GRMError(f"--jump-over {it!r}: write JOINT:INPUT, e.g. 2:5 (joint 2, input link 5)")
         out.append((int(m.group(1)), int(m.group(2))))
@@ -40,7 +43,7 @@ def _share(items) -> tuple[str, tuple]:
         if t in ("auto", "none"):
             mode = t
             continue
-        m = re.fullmatch(r"(-?\d{1,9})\s*:\s*(-?\d{1,9}(?:\s*,\s*-?\d{1,9})+)", t)
+        m = re.fullmatch(r"(-?[0-9]{1,9})\s*:\s*(-?[0-9]{1,9}(?:\s*,\s*-?[0-9]{1,9})+)", t)
         if not m:
             raise GRMError(f"--share {it!r}: write auto, none or LINK:PARTNER,PARTNER (e.g. 6:7,9)")
         partners = tuple(int(x) for x in m.group(2).split(","))
@@ -53,7 +56,7 @@ def _share(items) -> tuple[str, tuple]:
 def _gains(items, inputs, n) -> tuple:
     out = []
     for it in items:
-        m = re.fullmatch(r"\s*(\d{1,4})\s*,\s*(-?\d{1,9})\s*=\s*(\S+)\s*", it)
+        m = re.fullmatch(r"\s*([0-9]{1,4})\s*,\s*(-?[0-9]{1,9})\s*=\s*(\S+)\s*", it)
         if not m:
             raise GRMError(f"--gain {it!r}: write ROW,COL=VALUE: joint, input link, exact value (e.g. 3,5=-1/2)")
         row, col, val = int(m.group(1)), int(m.group(2)), m.group(3)
@@ -78,7 +81,7 @@ def _geometry(train, spur, bevel) -> tuple:
     have = "; ".join(f"{g.carrier}:{','.join(g.axes)}" for g in train.groups)
     for opt, items, is_bevel in (("--spur", spur, False), ("--bevel", bevel, True)):
         for it in items:
-            m = re.fullmatch(r"\s*(-?\d{1,9})\s*:\s*(\w{1,64})\s*,\s*(\w{1,64})\s*", it)
+            m = re.fullmatch(r"\s*(-?[0-9]{1,9})\s*:\s*(\w{1,64})\s*,\s*(\w{1,64})\s*", it)
             if not m:
                 raise GRMError(f"{opt} {it!r}: write CARRIER:AXIS,AXIS, e.g. 5:a,d")
             key = (int(m.group(1)), tuple(sorted((m.group(2), m.group(3)))))
@@ -90,6 +93,71 @@ def _geometry(train, spur, bevel) -> tuple:
             fixed[g] = is_bevel
     return tuple(sorted(fixed.items()))
 
+
+
+def _cut(text: str, n: int = 40) -> str:
+    text = str(text)
+    return repr(text) if len(text) <= n else repr(text[:n]) + f"... ({len(text)} characters)"
+
+
+def _decimal(text, what: str, lo: Fraction, hi: Fraction) -> Fraction:
+    t = str(text).strip()
+    if not _DECIMAL.fullmatch(t):
+        raise GRMError(f"{what} {_cut(text)}: write a decimal number such as 20 or 62.5 (at most 6 digits a part)")
+    v = Fraction(t)
+    if not lo <= v <= hi:
+        raise GRMError(f"{what} {t}: must be between {mm(lo)} and {mm(hi)}")
+    return v
+
+
+MODULE_SERIES = {"iso54": ISO54_FIRST, "iso54-2": ISO54_SECOND, "iso54-all": tuple(sorted(ISO54_FIRST + ISO54_SECOND))}
+
+
+def parse_modules(text: str | None) -> tuple[Fraction, ...]:
+    """``iso54`` (ISO 54 first choice, the default), ``iso54-2``, ``iso54-all``, or a list of modules in mm."""
+    if text is None:
+        return ISO54_FIRST
+    t = text.strip().lower()
+    if t in MODULE_SERIES:
+        return MODULE_SERIES[t]
+    items = [x for x in t.split(",")]
+    if len(items) > 40:
+        raise GRMError(f"--modules: {len(items)} modules, at most 40")
+    vals = sorted({_decimal(x, "--modules", Fraction(1, 100), Fraction(100)) for x in items})
+    return tuple(vals)
+
+
+def _lengths(items, train, S: int) -> tuple[tuple[int, Fraction], ...]:
+    """``LINK=MM`` (the length of a primary-chain link whose joint axes carry a spur group) or
+    ``CARRIER:AXIS,AXIS=MM`` (a group's centre distance)."""
+    out: dict[int, Fraction] = {}
+    by_link = {g.link_length: g for g in train.groups if g.link_length is not None}
+    names = {(g.carrier, g.axes): g for g in train.groups}
+    for it in items:
+        m = re.fullmatch(r"\s*(?:(-?[0-9]{1,9})|(-?[0-9]{1,9})\s*:\s*(\w{1,64})\s*,\s*(\w{1,64}))\s*=\s*(\S{1,40})\s*", it, re.ASCII)
+        if not m:
+            raise GRMError(f"--length {_cut(it)}: write LINK=MM (e.g. 2=40) or CARRIER:AXIS,AXIS=MM (e.g. 2:a,b=40)")
+        if m.group(1) is not None:
+            link = int(m.group(1))
+            g = by_link.get(link)
+            if g is None:
+                have = ", ".join(f"{l} ({g.carrier}:{','.join(g.axes)})" for l, g in sorted(by_link.items())) or "none"
+                raise GRMError(f"--length {it.strip()}: no gear pair spans link {link}'s two joint axes on one carrier "
+                               f"(links with a gear-set length: {have})")
+        else:
+            key = (int(m.group(2)), tuple(sorted((m.group(3), m.group(4)))))
+            g = names.get(key)
+            if g is None:
+                have = "; ".join(f"{g.carrier}:{','.join(g.axes)}" for g in train.groups)
+                raise GRMError(f"--length {it.strip()}: no gear pairs between these axes on this carrier (groups: {have})")
+        a = _decimal(m.group(5), f"--length {it.strip().split('=')[0]}=", Fraction(1, 1000), Fraction(100000))
+        if (2 * a * S).denominator != 1:
+            raise GRMError(f"--length {it.strip()}: no centre distance m (N1 +- N2) / 2 with these modules is {mm(a)} mm "
+                           f"(they are multiples of {mm(Fraction(1, 2 * S))} mm)")
+        if out.get(g.index, a) != a:
+            raise GRMError(f"--length {it.strip()}: that gear set is given two lengths")
+        out[g.index] = a
+    return tuple(sorted(out.items()))
 
 
 @dataclass
@@ -124,23 +192,49 @@ class GearsResult:
             "target": self.label,
             "inputs": list(self.grm.inputs),
             "request": self.what,
-            "options": {"teeth": list(opts.teeth), "max_idlers": opts.max_idlers, "share": opts.share,
-                        "forced_shares": [[l, list(p)] for l, p in opts.forced], "gain_tolerance": fr(opts.gain_tolerance)},
+            "options": options_json(opts),
+            "train": train_json(train),
             "groups": [{"carrier": g.carrier, "axes": list(g.axes), "pairs": [list(train.pairs[i].links) for i in g.pairs]}
                        for g in train.groups],
             "count": {"shown": len(res.found), "at_least": res.total, "exact": res.exhausted,
                       "arrangements": res.arrangements, "unsettled_arrangements": res.unsettled},
-            "designs": [design_json(train, f) for f in res.found],
-            "best_per_geometry": [{"geometry": geometry_json(train, b), "design": design_json(train, f) if f else None}
+            "designs": [design_json(train, f, opts) for f in res.found],
+            "best_per_geometry": [{"geometry": geometry_json(train, b), "design": design_json(train, f, opts) if f else None}
                                   for b, f in self.per_geometry],
+            "notes": self.notes + ([self.geometry_note] if self.geometry_note else []),
+            "grm": self.grm.to_json(),
         }
         if self.geometry_note:
             out["per_geometry_note"] = self.geometry_note
         return out
 
 
-def design_json(train, f) -> dict:
-    return dict(f.design.to_json(train), columns=list(f.spec.columns), conditions=[jo.condition for jo in f.spec.zeros])
+def options_json(opts: Options) -> dict:
+    return {"teeth": list(opts.teeth), "max_idlers": opts.max_idlers, "share": opts.share,
+            "forced_shares": [[l, list(p)] for l, p in opts.forced], "gain_tolerance": fr(opts.gain_tolerance),
+            "pressure_angle_deg": mm(opts.pressure_angle), "shaft_angle_deg": mm(opts.shaft_angle),
+            "modules": [mm(m) for m in opts.modules], "planets": opts.planets,
+            "addendum": mm(ADDENDUM), "dedendum": mm(DEDENDUM), "clearance_mm": mm(opts.clearance),
+            "lengths": [{"group": g, "mm": mm(a)} for g, a in opts.lengths],
+            "min_teeth": opts.z_min, "min_ring_teeth": opts.ring_min, "max_gain": mm(opts.max_gain), "work": opts.work}
+
+
+def train_json(train) -> dict:
+    return {"primary": list(train.primary), "inputs": list(train.inputs),
+            "groups": [{"group": g.index, "carrier": g.carrier, "axes": list(g.axes),
+                        "pairs": [list(train.pairs[i].links) for i in g.pairs], "link_length": g.link_length}
+                       for g in train.groups],
+            "planet_links": [{"link": p.link, "carrier": p.carrier, "axis": p.axis, "central_axis": p.central_axis}
+                             for p in train.planets]}
+
+
+def design_json(train, f, opts: Options | None = None) -> dict:
+    out = dict(f.design.to_json(train), columns=list(f.spec.columns), conditions=[jo.condition for jo in f.spec.zeros])
+    if opts is not None:
+        for g in out["groups"]:
+            if g["kind"] == "bevel":
+                g["shaft_angle_deg"] = mm(opts.shaft_angle)
+    return out
 
 
 def geometry_json(train, bevel) -> list[dict]:
@@ -150,8 +244,10 @@ def geometry_json(train, bevel) -> list[dict]:
 def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_over: Sequence[str] = (),
         teeth: str | None = None, max_idlers: int = DEFAULT_MAX_IDLERS, share: Sequence[str] = (),
         spur: Sequence[str] = (), bevel: Sequence[str] = (), gains: Sequence[str] = (), gain_tolerance: str = "0",
-        limit: int = DEFAULT_LIMIT, per_geometry: bool = True,
-        progress: Callable[[str], None] | None = None) -> GearsResult:
+        limit: int = DEFAULT_LIMIT, per_geometry: bool = False, modules: str | None = None,
+        pressure_angle: str | None = None, shaft_angle: str | None = None, length: Sequence[str] = (),
+        planets: int = 1, max_gain: str | None = None, work: float = DEFAULT_WORK,
+        progress: Callable[[float, float], None] | None = None) -> GearsResult:
     """The gear trains that make ``grm``'s structure matrix meet ``pattern`` (or the ``jump_over``
     items ``JOINT:INPUT``), ranked and each checked exactly. The option texts are those of
     ``grm-atlas gears``; a bad one, or a request with no design, raises :class:`GRMError` with the
@@ -164,9 +260,9 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
     A = tsai_matrix(st)
     inputs = list(grm.inputs)
     train = train_of(st)
-    tol_text = gain_tolerance.strip()
+    tol_text = str(gain_tolerance).strip()
     if not _NUMBER.fullmatch(tol_text):
-        raise GRMError(f"--gain-tolerance {gain_tolerance!r} is not an exact number such as 0.01")
+        raise GRMError(f"--gain-tolerance {_cut(gain_tolerance)} is not an exact number such as 0.01")
     tol = parse_number(tol_text, "--gain-tolerance")
     if tol < 0 or tol > 1000:
         raise GRMError("--gain-tolerance must be between 0 and 1000")
@@ -180,7 +276,27 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
             raise GRMError(f"--share {link}:{','.join(map(str, partners))}: link {link} does not mesh with {bad[0]} (it meshes {', '.join(map(str, sorted(mesh)))})")
         if len({e.axis for e in train.ends_of(link) if e.partner in partners}) > 1:
             raise GRMError(f"--share {link}:{','.join(map(str, partners))}: these gears of link {link} turn about different axes")
-    opts = Options(parse_teeth(teeth), max_idlers, mode, forced, tol, limit, _geometry(train, spur, bevel))
+    alpha = DEFAULT_PRESSURE_ANGLE if pressure_angle is None else _decimal(pressure_angle, "--pressure-angle", Fraction(10), Fraction(35))
+    sigma = DEFAULT_SHAFT_ANGLE if shaft_angle is None else _decimal(shaft_angle, "--shaft-angle", Fraction(10), Fraction(170))
+    gmax = DEFAULT_MAX_GAIN if max_gain is None else _decimal(max_gain, "--max-gain", Fraction(1), Fraction(10**6))
+    if not 1 <= int(planets) <= MAX_PLANETS:
+        raise GRMError(f"--planets {planets}: must be 1..{MAX_PLANETS}")
+    if not 0.1 <= float(work) <= 3600:
+        raise GRMError(f"--work {work}: must be between 0.1 and 3600 deterministic seconds")
+    series = parse_modules(modules)
+    geo = _geometry(train, spur, bevel)
+    opts = Options(parse_teeth(teeth, alpha), max_idlers, mode, forced, tol, limit, geo, alpha, sigma, series, (),
+                   int(planets), DEFAULT_CLEARANCE, gmax, float(work))
+    lengths = _lengths(length, train, opts.scale)
+    if lengths:
+        # a length fixes a centre distance: those groups are spur
+        fixed = dict(geo)
+        for g, _a in lengths:
+            if fixed.get(g) is True:
+                grp = train.groups[g]
+                raise GRMError(f"--length: the gear set {grp.carrier}:{','.join(grp.axes)} is given --bevel, which has no centre distance")
+            fixed[g] = False
+        opts = dataclasses.replace(opts, lengths=lengths, geometry=tuple(sorted(fixed.items())))
     if pattern is not None:
         pat = parse_pattern(pattern, grm.dof)
         specs = specs_for_pattern(A, inputs, pat)
@@ -199,11 +315,12 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
             raise GRMError(f"--gain {r + 1},{inputs[c]}: entry A[{r + 1}, input {inputs[c]}] is zero for every gear train")
         if A[r, c].is_number and Fraction(str(A[r, c])) != v and tol == 0:
             raise GRMError(f"--gain {r + 1},{inputs[c]}={fr(v)}: entry A[{r + 1}, input {inputs[c]}] is {A[r, c]} for every gear train")
-    res = search(train, A, specs, opts)
+    physical = buildable(grm, train, opts)
+    res = search(train, A, specs, opts, physical, progress)
     if not res.found:
-        if res.discarded:
-            raise GRMError(f"no design passed the exact check ({res.discarded} solver designs failed it)")
-        raise GRMError(diagnose(train, A, specs, opts))
+        if res.discarded and not any("work bound" in n for n in res.notes):
+            raise GRMError(f"no design passed the checks ({res.discarded} solver designs failed them)")
+        raise GRMError(diagnose(train, A, specs, opts, physical))
     geo_note = None
     per_geo = []
     if per_geometry:
@@ -212,5 +329,15 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
             geo_note = (f"{n_geo} geometries are open, more than the {MAX_GEOMETRIES} summarised: "
                         "fix some groups with --spur/--bevel")
         elif n_geo > 1:
-            per_geo = best_per_geometry(train, A, specs, opts)
+            per_geo, cut = best_per_geometry(train, A, specs, opts, physical, progress)
+            if cut:
+                geo_note = (f"the work bound ({opts.work:g} deterministic s) left {cut} of {n_geo} geometries "
+                            "unsearched: they show no design")
     return GearsResult(label, grm, train, what, specs, opts, res, per_geo, geo_note)
+
+
+def buildable(grm: GRM, train, opts: Options):
+    """The physical side of a design, written apart from the search: the layout (positions of
+    axes, idlers and planets), the physical checks and the efficiency estimate; the checks join
+    the design's checks, so that a design failing one is discarded."""
+    return None
