@@ -2,6 +2,7 @@
 matrix meet a pattern or jump-over exactly (docs/GEARS.md)."""
 from __future__ import annotations
 
+import sys
 import time
 
 import click
@@ -22,9 +23,11 @@ class Progress:
 
     def __init__(self, label: str):
         self.label, self.t0, self.shown = label, time.monotonic(), False
+        # like click's progress bars: a line that redraws itself is for a terminal only
+        self.live = sys.stderr.isatty()
 
     def __call__(self, used: float, total: float) -> None:
-        if time.monotonic() - self.t0 < self.AFTER:
+        if not self.live or time.monotonic() - self.t0 < self.AFTER:
             return
         self.shown = True
         click.echo(f"\r{self.label}: searching, work {used:.1f} of {total:g} deterministic s", err=True, nl=False)

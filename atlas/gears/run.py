@@ -16,7 +16,7 @@ from ..kinematics import check_solvable, tsai_matrix
 from ..model import GRM, GRMError
 from ..pattern import parse_pattern
 from .model import (ADDENDUM, DEDENDUM, DEFAULT_CLEARANCE, DEFAULT_LIMIT, DEFAULT_MAX_GAIN, DEFAULT_MAX_IDLERS, DEFAULT_PRESSURE_ANGLE,
-                    DEFAULT_SHAFT_ANGLE, ISO54_FIRST, ISO54_SECOND, MAX_PLANETS, fr, mm, parse_teeth, train_of)
+                    DEFAULT_SHAFT_ANGLE, ISO54_FIRST, ISO54_SECOND, MAX_PLANETS, RING_MIN_DIFF, fr, mm, parse_teeth, train_of)
 from .solve import (DEFAULT_WORK, MAX_GEOMETRIES, Options, Result, best_per_geometry, diagnose, geometries, search,
                     spec_for_jump_overs, specs_for_pattern)
 
@@ -288,6 +288,12 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
     opts = Options(parse_teeth(teeth, alpha), max_idlers, mode, forced, tol, limit, geo, alpha, sigma, series, (),
                    int(planets), DEFAULT_CLEARANCE, gmax, float(work))
     lengths = _lengths(length, train, opts.scale)
+    for g, a in lengths:
+        if opts.max_idlers == 0 and not _reachable(a, opts):
+            grp = train.groups[g]
+            raise GRMError(f"--length: no idler-free pair with modules {', '.join(mm(m) for m in opts.modules)} mm and teeth "
+                           f"{opts.teeth[0]}-{opts.teeth[1]} has a centre distance of {mm(a)} mm "
+                           f"({grp.carrier}:{','.join(grp.axes)}; allow idlers, or change --modules or --teeth)")
     if lengths:
         # a length fixes a centre distance: those groups are spur
         fixed = dict(geo)
@@ -334,6 +340,20 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
                 geo_note = (f"the work bound ({opts.work:g} deterministic s) left {cut} of {n_geo} geometries "
                             "unsearched: they show no design")
     return GearsResult(label, grm, train, what, specs, opts, res, per_geo, geo_note)
+
+
+def _reachable(a: Fraction, opts: Options) -> bool:
+    """Some module of the series and some idler-free spur pair within the teeth bounds have centre
+    distance ``a``: m (N1 + N2) / 2 (external) or m (N_ring - N_pinion) / 2 (internal)."""
+    lo, hi = max(opts.teeth[0], opts.z_min), opts.teeth[1]
+    for m in opts.modules:
+        c = 2 * a / m
+        if c.denominator != 1:
+            continue
+        c = int(c)
+        if 2 * lo <= c <= 2 * hi or (RING_MIN_DIFF <= c <= hi - lo and max(opts.ring_min, lo + c) <= hi):
+            return True
+    return False
 
 
 def buildable(grm: GRM, train, opts: Options):

@@ -40,7 +40,7 @@ INT_LIMIT = 2**62
 # limit it gives the same answer under any load; a model not settled within it is reported
 SOLVE_WORK = 5.0
 UNSETTLED = "unsettled"
-MAX_LEVEL_SOLUTIONS = 20000
+MAX_LEVEL_SOLUTIONS = 1000
 MAX_LEVELS = 500
 
 
@@ -609,7 +609,11 @@ class _Model:
         cb = _Collect(self)
         st = self._solve(s, m, cb)
         if cb.overflow:
-            raise GRMError(f"more than {MAX_LEVEL_SOLUTIONS} designs tie at one rank: narrow --teeth or add --gain")
+            # more designs tie at this rank: the solver's first ones (the same on every run) are
+            # ranked and the search counts as cut
+            self.budget.cut = True
+            self.budget.ties = True
+            return cb.designs
         if st == cp_model.OPTIMAL or st == cp_model.INFEASIBLE:
             return cb.designs
         return UNSETTLED
@@ -697,6 +701,7 @@ class Budget:
     def __init__(self, total: float, progress=None):
         self.total, self.used, self.progress = total, 0.0, progress
         self.cut = False
+        self.ties = False  # a rank held more than MAX_LEVEL_SOLUTIONS designs
 
     def allowance(self) -> float:
         left = self.total - self.used
@@ -890,7 +895,10 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
     if unsettled:
         notes.append(f"{unsettled} of {len(cands)} gear arrangements were not settled within the solver's work limit "
                      f"({SOLVE_WORK:g} deterministic s each); their designs are not listed")
-    if budget.cut:
+    if budget.ties:
+        notes.append(f"more than {MAX_LEVEL_SOLUTIONS} designs tie at one rank: the first {MAX_LEVEL_SOLUTIONS} the solver "
+                     "gave are ranked (narrow --teeth or fix --length to see others)")
+    elif budget.cut:
         notes.append(f"the search's work bound ({opts.work:g} deterministic s, --work) cut the search: "
                      "more or better designs may exist")
     # exhausted: every model is settled with nothing left
