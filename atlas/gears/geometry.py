@@ -380,24 +380,26 @@ def _place_component(carrier, comp: list[str], edges: dict, root: str, extent: d
     return best[0]
 
 
-def _place_chain(p0, p1, dists: list[float], discs: list[_Disc], radii: list[tuple[float, float]], step: int):
-    """Idler centres between fixed ends ``p0`` and ``p1`` with consecutive distances ``dists``;
-    the idlers' (tip, shaft) radii ``radii``; chooses the clearest against ``discs`` (and the chain's
-    non-neighbours). Returns None when the chain cannot reach."""
-    n = len(dists) - 1
+def _place_chain(ends: tuple[_Disc, _Disc], dists: list[float], idlers: list[float], others: list[_Disc], step: int):
+    """Idler centres between the two end gears ``ends`` with consecutive centre distances
+    ``dists`` and idler tip radii ``idlers``: of the placements tried (free directions in ``step``
+    degrees, the last idler by circle intersection), the one whose idlers keep the largest gap to
+    the chain members they do not mesh and to ``others`` (the carrier's
+    shafts). None when the chain cannot reach."""
+    n = len(idlers)
+    p0, p1 = ends[0].centre, ends[1].centre
     best: list = [None, -math.inf]
     nodes = [0]
 
     def clearance(pts):
+        discs = [ends[0]] + [_Disc(q, r) for q, r in zip(pts, idlers)] + [ends[1]]
         s = math.inf
-        allp = [p0] + pts + [p1]
-        for i, p in enumerate(pts):
-            me = _Disc(p, radii[i][0])
-            for dsc in discs:
-                s = min(s, me.gap(dsc))
-            for j, q in enumerate(allp):
-                if abs(j - (i + 1)) > 1:
-                    s = min(s, _dist(p, q) - radii[i][0] - (radii[j - 1][0] if 0 < j <= n else 0.0))
+        for i in range(1, n + 1):
+            for j in range(n + 2):
+                if abs(i - j) > 1:
+                    s = min(s, discs[i].gap(discs[j]))
+            for o in others:
+                s = min(s, discs[i].gap(o))
         return s
 
     def rec(pts):
@@ -466,7 +468,8 @@ def layout(grm: GRM, train: dict, design: dict, options: dict | None = None) -> 
     # ---- gears with their dimensions
     alpha = opts.pressure_angle_deg
     gear_out = []
-    spur_discs: dict = {}  # carrier -> [(_Disc, gear index)] for the idler placement score
+    disc_of: dict = {}  # (gear, carrier) -> its solid in the plane, for the idler placement
+    on_axis: dict = {}  # (carrier, axis) -> spur gears (teeth, module, ring) on it
     for gi in sorted(gears):
         g = gears[gi]
         entry = {"gear": gi, "role": "gear", "link": g["link"], "kind": g["kind"], "teeth": g["teeth"],
@@ -481,8 +484,8 @@ def layout(grm: GRM, train: dict, design: dict, options: dict | None = None) -> 
                     raise LayoutError(f"gear {gi} (link {g['link']}): axis {g['axis']} has no place on carrier {c}", "planar_closure")
                 ctr = positions[(c, g["axis"])]
                 entry["placements"].append({"carrier": c, "centre_mm": _pt(ctr)})
-                spur_discs.setdefault(c, []).append(
-                    (_Disc(ctr, float(dims["rim"] if ring else dims["tip"]) / 2, float(dims["tip"]) / 2 if ring else 0.0), gi))
+                disc_of[(gi, c)] = _Disc(ctr, float(dims["rim"] if ring else dims["tip"]) / 2, float(dims["tip"]) / 2 if ring else 0.0)
+                on_axis.setdefault((c, g["axis"]), set()).add((g["teeth"], frac(g["module"]), ring))
             entry.update({"pitch_diameter_mm": _r6(float(dims["pitch"])), "tip_diameter_mm": _r6(float(dims["tip"])),
                           "root_diameter_mm": _r6(float(dims["root"])), "base_diameter_mm": _r6(dims["base"])})
             if ring:
@@ -490,6 +493,7 @@ def layout(grm: GRM, train: dict, design: dict, options: dict | None = None) -> 
         gear_out.append(entry)
 
     # ---- idlers
+    shafts = {key: float(shaft_diameter(sorted(gs))) / 2 for key, gs in on_axis.items()}
     idler_out = []
     idler_pos: dict = {}  # (pair index, t) -> centre
     for pi, p in enumerate(pairs):
@@ -501,19 +505,12 @@ def layout(grm: GRM, train: dict, design: dict, options: dict | None = None) -> 
         members = chain(p)
         m = frac(p["module"])
         dists = [float(mesh_distance(members[t], members[t + 1], m)) for t in range(len(members) - 1)]
-        pa, pb = positions[(c, p["axes"][0])], positions[(c, p["axes"][1])]
-        radii = []
-        for z, _ in members[1:-1]:
-            dd = spur_dimensions(z, m, False, alpha, opts.addendum, opts.dedendum)
-            radii.append((float(dd["tip"]) / 2, 0.0))
-        own = set(p["gears"])
-        discs = [d for d, gi in spur_discs.get(c, []) if gi not in own]
-        # the carrier's shafts the idlers do not turn on
-        for (cc, ax), q in positions.items():
-            if cc == c and ax not in p["axes"]:
-                discs.append(_Disc(q, 0.0))
+        idl = [float(spur_dimensions(z, m, False, alpha, opts.addendum, opts.dedendum)["tip"]) / 2 for z, _ in members[1:-1]]
+        end_discs = tuple(disc_of[(gi, c)] for gi in p["gears"])
+        # each pair meshes in a layer of its own: only the carrier's shafts cross it
+        others = [_Disc(q, shafts[(cc, ax)]) for (cc, ax), q in sorted(positions.items()) if cc == c and ax not in p["axes"]]
         step = ANGLE_STEP_DEG if p["idlers"] <= 2 else IDLER_FREE_STEP_DEG
-        pts = _place_chain(pa, pb, dists, discs, radii, step)
+        pts = _place_chain(end_discs, dists, idl, others, step)
         if pts is None:
             raise LayoutError(
                 f"pair {p['pair']}: idlers {p['idler_teeth']} cannot bridge the centre distance "
@@ -668,27 +665,13 @@ def _bevels(pairs, gears, groups, opts: Options, gear_out: list) -> None:
 
 
 def _cones_overlap(ps, gears, cone, sigma, groups, opts) -> bool:
-    """Whether two non-meshing bevel gears of one apex (known relative angle) overlap."""
-    meshing = {frozenset(p["gears"]) for p in ps}
-    gs = sorted(sigma)
-    axis_pairs = {}
-    for p in ps:
-        sa = float(frac(groups.get(p["group"], {}).get("shaft_angle_deg", opts.shaft_angle_deg)))
-        axis_pairs[frozenset(p["axes"])] = sa
-    for i, a in enumerate(gs):
-        for b in gs[i + 1:]:
-            if frozenset((a, b)) in meshing:
-                continue
-            ga, gb = gears[a], gears[b]
-            if ga["axis"] == gb["axis"]:
-                if ga["link"] == gb["link"]:
-                    continue  # one body
-                ang = 0.0 if sigma[a] == sigma[b] else 180.0
-            elif frozenset((ga["axis"], gb["axis"])) in axis_pairs:
-                sa = axis_pairs[frozenset((ga["axis"], gb["axis"]))]
-                ang = sa if sigma[a] == sigma[b] else 180.0 - sa
-            else:
-                continue
-            if ang < cone[a]["face_angle_deg"] + cone[b]["face_angle_deg"]:
-                return True
-    return False
+    """Whether two non-meshing bevel gears of one apex overlap (the rule of the physical check)."""
+    from .physics import bevel_cone_data, bevel_conflicts  # physics imports this module
+
+    def shaft(p):
+        return frac(groups.get(p["group"], {}).get("shaft_angle_deg", opts.shaft_angle_deg))
+
+    data = bevel_cone_data(ps, gears, shaft, opts.addendum)
+    if data is None:
+        return True
+    return bool(bevel_conflicts(ps, gears, sigma, data, shaft, opts.clearance_mm))

@@ -343,31 +343,11 @@ def polygon_inequalities(edges: dict) -> bool:
     return True
 
 
-def _layers(ctx: _Ctx) -> dict:
-    """Spur pair index -> its layer: the pairs of one carrier joined by a shared gear mesh in one
-    plane across the axes; every other pair has a layer of its own."""
-    uf: dict = {}
-
-    def find(x):
-        uf.setdefault(x, x)
-        while uf[x] != x:
-            uf[x] = uf[uf[x]]
-            x = uf[x]
-        return x
-
-    for pi, p in enumerate(ctx.pairs):
-        if p["kind"] == "bevel":
-            continue
-        for gi in p["gears"]:
-            uf[find(("p", pi))] = find(("g", gi, p["carrier"]))
-    return {pi: find(("p", pi)) for pi, p in enumerate(ctx.pairs) if p["kind"] != "bevel"}
-
-
 def _plane_bodies(ctx: _Ctx):
-    """Per carrier: the gear and idler bodies with their layer, the meshing relation and the shafts;
-    None when the geometry lacks a position."""
-    layers = _layers(ctx)
-    bodies: dict = {}  # carrier -> {key: body}
+    """Per carrier: the gear and idler bodies of each spur pair's layer (keyed (pair, body)), the
+    meshing relation and the shafts; None when the geometry lacks a position. Each pair meshes in
+    a layer of its own along the axes; a shared gear is wide enough to reach its pairs' layers."""
+    bodies: dict = {}  # carrier -> {(pair, key): body}
     mesh: set = set()
     for pi, p in enumerate(ctx.pairs):
         if p["kind"] == "bevel":
@@ -377,11 +357,9 @@ def _plane_bodies(ctx: _Ctx):
             if ch is None:
                 return None
             for b, _, _ in ch:
-                b.layer = layers[pi]
-                have = bodies.setdefault(p["carrier"], {}).get(b.key)
-                if have is not None and have.layer != b.layer:
-                    have.layer = b.layer  # one gear in pairs of one layer only (shared gears join layers)
-                bodies[p["carrier"]][b.key] = b
+                b.layer = pi
+                b.key = (pi, b.key)
+                bodies.setdefault(p["carrier"], {})[b.key] = b
             for (b1, _, _), (b2, _, _) in zip(ch, ch[1:]):
                 mesh.add(frozenset((b1.key, b2.key)))
     shafts: dict = {}
@@ -427,10 +405,13 @@ def _planar_closure(ctx: _Ctx) -> bool:
             if gi == g["gear"] and copy == 0 and not (ctx.axis_pos.get((c, g["axis"])) and _dist(pos, ctx.axis_pos[(c, g["axis"])]) <= POS_TOL):
                 return False
     got = _plane_bodies(ctx)
-    if got is None:
-        return False
-    bodies, mesh, shafts = got
+    return got is not None and not _plane_conflicts(ctx, *got)
+
+
+def _plane_conflicts(ctx: _Ctx, bodies: dict, mesh: set, shafts: dict) -> list[tuple]:
+    """(carrier, key, key) of every gear-shaft and gear-gear pair of one layer that collides."""
     cl = float(ctx.opts.clearance_mm)
+    out = []
     for c, bs in bodies.items():
         items = sorted(bs.values(), key=lambda b: repr(b.key))
         for b in items:
@@ -439,14 +420,14 @@ def _planar_closure(ctx: _Ctx) -> bool:
                 if s.plane != b.plane or s.axis == b.axis or s.axis in partners_axes:
                     continue
                 if not _clear(b, s, cl):
-                    return False
+                    out.append((c, b.key, s.key))
         for i, b in enumerate(items):
             for o in items[i + 1:]:
                 if o.layer != b.layer or o.plane != b.plane or frozenset((b.key, o.key)) in mesh:
                     continue
                 if not _clear(b, o, cl):
-                    return False
-    return True
+                    out.append((c, b.key, o.key))
+    return out
 
 
 def _apexes(ctx: _Ctx) -> list[list[dict]]:
@@ -469,55 +450,99 @@ def _apexes(ctx: _Ctx) -> list[list[dict]]:
     return [out[k] for k in sorted(out, key=repr)]
 
 
-def _bevel_cones(ctx: _Ctx) -> bool:
-    """Cone directions satisfy ``s = -sigma_j sigma_k``; a shared bevel gear has one pitch cone;
-    at one apex, non-meshing gears of different bodies (known relative angle) have cone axes at
-    least the sum of their face-cone half angles apart."""
-    bev = [p for p in ctx.pairs if p["kind"] == "bevel"]
-    if not bev:
-        return True
-    if not ctx.geometry_ok:
-        return False
-    ha = float(ctx.opts.addendum)
-    cone: dict = {}  # gear -> (pitch cone, face cone) in degrees
-    for p in bev:
-        if p.get("idlers"):
-            return False
-        s = _sign(p)
-        sj, sk = (ctx.sigma.get(gi) for gi in p["gears"])
-        if sj not in (1, -1) or sk not in (1, -1) or s != -sj * sk:
-            return False
-        S = _cone_axes_angle(float(_shaft_deg(ctx, p)), s)
+def bevel_cone_data(pairs: list[dict], gears: dict, shaft_deg, addendum) -> dict | None:
+    """Bevel gear -> (pitch-cone angle, face-cone angle) in degrees, outer cone distance R and face
+    width b in mm, from the teeth of each of its pairs; None when a gear gets two pitch cones.
+    ``shaft_deg(pair)`` is the group's shaft angle."""
+    ha = float(frac(addendum))
+    out: dict = {}
+    for p in pairs:
+        S = _cone_axes_angle(float(shaft_deg(p)), _sign(p))
         nj, nk = p["teeth"]
         m = float(frac(p["module"]))
         for gi, z, zo in ((p["gears"][0], nj, nk), (p["gears"][1], nk, nj)):
             gam = _cone(z, zo, S)
             R = m * z / (2 * math.sin(math.radians(gam)))
             face = gam + math.degrees(math.atan(ha * m / R))
-            if gi in cone and abs(cone[gi][0] - gam) > ANG_TOL:
-                return False
-            cone.setdefault(gi, (gam, face))
+            if gi in out and abs(out[gi][0] - gam) > ANG_TOL:
+                return None
+            out.setdefault(gi, (gam, face, R, min(R / 3, 10 * m)))
+    return out
+
+
+def bevel_conflicts(pairs: list[dict], gears: dict, sigma: dict, cone: dict, shaft_deg, clearance) -> list[tuple[int, int]]:
+    """The non-meshing bevel gears of one apex (``pairs``: its bevel pairs) that overlap, given the
+    cone directions ``sigma`` and ``cone`` from :func:`bevel_cone_data`.
+
+    Gears of one link on one axis with one direction and one cone are one body (a gear the design
+    lists twice); other gears of one link on one axis are one rigid body and need not clear each
+    other. Two other gears clear when the angle of their cone axes is at least the sum of their
+    face-cone half angles, or when one lies nearer the apex than the other's toe (its outer cone
+    distance plus the clearance at most the other's inner cone distance ``(R - b) cos`` of its face
+    angle) with its shaft along the other's axis or outside the other's face cone. Gears on axes of
+    different groups (their angle unknown) are not compared."""
+    c = float(frac(clearance))
+
+    def body(g):
+        gg = gears[g]
+        gam, _, R, _ = cone[g]
+        return (gg["link"], gg["axis"], sigma[g], round(gam, 9), round(R, 9))
+
+    rep: dict = {}
+    for g in sorted(sigma):
+        rep.setdefault(body(g), g)
+    canon = {g: rep[body(g)] for g in sigma}
+    meshing = {frozenset((canon[p["gears"][0]], canon[p["gears"][1]])) for p in pairs}
+    shaft = {frozenset(p["axes"]): float(shaft_deg(p)) for p in pairs}
+    gs = sorted(set(canon.values()))
+    out = []
+    for i, a in enumerate(gs):
+        for b in gs[i + 1:]:
+            if frozenset((a, b)) in meshing:
+                continue
+            ga, gb = gears[a], gears[b]
+            same = sigma[a] == sigma[b]
+            if ga["axis"] == gb["axis"]:
+                if ga["link"] == gb["link"]:
+                    continue  # two cones of one body
+                ang = 0.0 if same else 180.0
+            elif frozenset((ga["axis"], gb["axis"])) in shaft:
+                sa = shaft[frozenset((ga["axis"], gb["axis"]))]
+                ang = sa if same else 180.0 - sa
+            else:
+                continue
+            if ang + ANG_TOL >= cone[a][1] + cone[b][1]:
+                continue
+            inner, outer = (a, b) if cone[a][2] <= cone[b][2] else (b, a)
+            _, face_o, R_o, b_o = cone[outer]
+            nested = cone[inner][2] + c <= (R_o - b_o) * math.cos(math.radians(face_o)) + 1e-9
+            if nested and (ang < ANG_TOL or ang + ANG_TOL >= face_o):
+                continue
+            out.append((a, b))
+    return out
+
+
+def _bevel_cones(ctx: _Ctx) -> bool:
+    """Cone directions satisfy ``s = -sigma_j sigma_k``; a shared bevel gear has one pitch cone;
+    at one apex no two non-meshing gears overlap (:func:`bevel_conflicts`)."""
+    bev = [p for p in ctx.pairs if p["kind"] == "bevel"]
+    if not bev:
+        return True
+    if not ctx.geometry_ok:
+        return False
+    for p in bev:
+        if p.get("idlers"):
+            return False
+        sj, sk = (ctx.sigma.get(gi) for gi in p["gears"])
+        if sj not in (1, -1) or sk not in (1, -1) or _sign(p) != -sj * sk:
+            return False
+    cone = bevel_cone_data(bev, ctx.gears, lambda p: _shaft_deg(ctx, p), ctx.opts.addendum)
+    if cone is None:
+        return False
     for ps in _apexes(ctx):
-        meshing = {frozenset(p["gears"]) for p in ps}
-        shaft = {frozenset(p["axes"]): float(_shaft_deg(ctx, p)) for p in ps}
-        gs = sorted({gi for p in ps for gi in p["gears"]})
-        for i, a in enumerate(gs):
-            for b in gs[i + 1:]:
-                if frozenset((a, b)) in meshing:
-                    continue
-                ga, gb = ctx.gears[a], ctx.gears[b]
-                same = ctx.sigma[a] == ctx.sigma[b]
-                if ga["axis"] == gb["axis"]:
-                    if ga["link"] == gb["link"]:
-                        continue  # two cones of one body
-                    ang = 0.0 if same else 180.0
-                elif frozenset((ga["axis"], gb["axis"])) in shaft:
-                    sa = shaft[frozenset((ga["axis"], gb["axis"]))]
-                    ang = sa if same else 180.0 - sa
-                else:
-                    continue  # the angle of two axes of different groups is not known
-                if ang + ANG_TOL < cone[a][1] + cone[b][1]:
-                    return False
+        gs = {gi for p in ps for gi in p["gears"]}
+        if bevel_conflicts(ps, ctx.gears, {g: ctx.sigma[g] for g in gs}, cone, lambda p: _shaft_deg(ctx, p), ctx.opts.clearance_mm):
+            return False
     return True
 
 
@@ -646,11 +671,11 @@ def _idlers(ctx: _Ctx) -> bool:
                         return False  # (the two end gears: planar_closure, internal_gears)
             c = p["carrier"]
             for b, _, _ in ch[1:-1]:
-                others = [o for o in bodies[c].values() if o.key != b.key and o.plane == b.plane
-                          and o.layer == bodies[c][b.key].layer and frozenset((b.key, o.key)) not in mesh]
+                key = (pi, b.key)
+                others = [o for o in bodies[c].values() if o.key != key and o.layer == pi and frozenset((key, o.key)) not in mesh]
                 if not all(_clear(b, o, cl) for o in others):
                     return False
-                neighbour_axes = {o.axis for o in bodies[c].values() if frozenset((b.key, o.key)) in mesh}
+                neighbour_axes = {o.axis for o in bodies[c].values() if frozenset((key, o.key)) in mesh}
                 for s in shafts.get(c, []):
                     if s.plane == b.plane and s.axis not in neighbour_axes and not _clear(b, s, cl):
                         return False
