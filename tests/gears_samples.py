@@ -106,3 +106,36 @@ def build_design(grm, specs, shares=(), centre=None, planets=1, shaft_angle="90"
         groups.append({"group": g.index, "kind": "spur", "centre_distance_mm": cd})
     return {"rank": 1, "pairs": pairs, "gears": gears, "groups": groups, "planets": planets, "ratios": ratios,
             "structure_matrix": [], "idlers": sum(p["idlers"] for p in pairs)}
+
+
+# Designs the search returned for the paper's GRMs (teeth, kinds, sharing; module 1), with their
+# exactly checked structure matrices: [target, [[pair, teeth, kind, ring, idlers, ratio], ...],
+# [[link, pairs], ...], A].
+SEARCH_DESIGNS = [
+    ["fig1", [[[5, 6], [17, 17], "external", None, 0, "-1"], [[6, 7], [17, 17], "external", None, 0, "-1"], [[7, 8], [17, 17], "external", None, 0, "-1"], [[8, 3], [17, 17], "external", None, 0, "-1"], [[4, 2], [17, 17], "external", None, 0, "-1"]], [[6, [[5, 6], [6, 7]]], [7, [[6, 7], [7, 8]]], [8, [[7, 8], [8, 3]]]], [["1", "1", "1"], ["0", "-1", "-1"], ["0", "1", "0"]]],
+    ["fig1", [[[5, 6], [17, 17], "bevel", None, 0, "-1"], [[6, 7], [17, 17], "bevel", None, 0, "1"], [[7, 8], [17, 17], "bevel", None, 0, "-1"], [[8, 3], [17, 17], "bevel", None, 0, "-1"], [[4, 2], [17, 17], "bevel", None, 0, "-1"]], [[6, [[5, 6], [6, 7]]]], [["1", "1", "1"], ["0", "-1", "-1"], ["0", "-1", "0"]]],
+    ["fig3", [[[7, 8], [18, 18], "bevel", None, 0, "-1"], [[7, 6], [18, 18], "bevel", None, 0, "-1"], [[6, 9], [18, 18], "bevel", None, 0, "1"], [[9, 3], [18, 18], "bevel", None, 0, "1"], [[8, 4], [18, 18], "external", None, 0, "-1"]], [], [["1", "1", "1"], ["0", "0", "1"], ["0", "1/2", "0"]]],
+    ["fig3", [[[7, 8], [18, 19], "external", None, 0, "-19/18"], [[7, 6], [18, 19], "external", None, 0, "-19/18"], [[6, 9], [18, 19], "external", None, 0, "-19/18"], [[9, 3], [19, 18], "external", None, 0, "-18/19"], [[8, 4], [18, 18], "external", None, 0, "-1"]], [], [["1", "1", "1"], ["0", "0", "-18/19"], ["0", "-342/37", "0"]]],
+    ["fig3", [[[7, 8], [17, 17], "external", None, 0, "-1"], [[7, 6], [17, 17], "external", None, 0, "-1"], [[6, 9], [17, 51], "internal", 9, 0, "3"], [[9, 3], [51, 17], "internal", 9, 0, "1/3"], [[8, 4], [17, 17], "external", None, 0, "-1"]], [[7, [[7, 8], [7, 6]]], [8, [[7, 8], [8, 4]]], [6, [[7, 6], [6, 9]]], [9, [[6, 9], [9, 3]]]], [["1", "1", "1"], ["0", "0", "1/3"], ["0", "1/4", "0"]]],
+    ["fig3", [[[7, 8], [17, 17], "bevel", None, 0, "-1"], [[7, 6], [17, 17], "bevel", None, 0, "-1"], [[6, 9], [17, 17], "bevel", None, 0, "1"], [[9, 3], [17, 17], "bevel", None, 0, "1"], [[8, 4], [17, 17], "bevel", None, 0, "-1"]], [[6, [[7, 6], [6, 9]]]], [["1", "1", "1"], ["0", "0", "1"], ["0", "1/2", "0"]]],
+]
+
+
+def search_design(entry):
+    """(grm, design) of a SEARCH_DESIGNS entry in the contract's form."""
+    from atlas.model import load_example
+
+    target, pairs, shared, A = entry
+    grm = load_example(target)
+    specs = []
+    for pair, teeth, kind, ring, idlers, ratio in pairs:
+        s = {"pair": pair, "teeth": teeth, "kind": kind}
+        if ring is not None:
+            s["ring"] = ring
+        if kind == "bevel":
+            s["sign"] = -1 if ratio.startswith("-") else 1
+        specs.append(s)
+    d = build_design(grm, specs, shares=shared)
+    assert d["ratios"] == {_ratio_name(p[0][0], p[0][1]): p[5] for p in pairs}
+    d["structure_matrix"] = A
+    return grm, d

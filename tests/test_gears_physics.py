@@ -13,7 +13,7 @@ from atlas.model import GRM, load_example
 from atlas.gears import geometry as geo
 from atlas.gears.efficiency import efficiency, warnings
 from atlas.gears.geometry import LayoutError, layout
-from atlas.gears.physics import CHECKS, assembly_ok, physical_checks, polygon_inequalities
+from atlas.gears.physics import CHECKS, assembly_ok, assess, physical_checks, polygon_inequalities
 
 from gears_samples import SAMPLE_DESIGN, SAMPLE_OPTIONS, SAMPLE_TRAIN, build_design, train_json
 
@@ -520,3 +520,49 @@ def test_layout_checks_and_efficiency_are_fast():
         physical_checks(FIG3, SAMPLE_TRAIN, SAMPLE_DESIGN, g, SAMPLE_OPTIONS)
         efficiency(FIG3, SAMPLE_DESIGN, SAMPLE_OPTIONS)
     assert (time.process_time() - t) / 20 < 0.1  # measured: a few ms
+
+
+# --------------------------------------------------------------------------- designs of the search
+
+from gears_samples import SEARCH_DESIGNS, search_design  # noqa: E402
+
+
+@pytest.mark.parametrize("i", range(len(SEARCH_DESIGNS)))
+def test_search_designs_statics_match_their_structure_matrix(i):
+    grm, d = search_design(SEARCH_DESIGNS[i])
+    e = efficiency(grm, d)
+    for c, x in enumerate(e["inputs"]):
+        assert x["joint_torques"] == [row[c] for row in d["structure_matrix"]]
+        assert 0 < x["efficiency"] <= 1
+    tr = train_json(grm)
+    g = layout(grm, tr, d, {})
+    assert layout(grm, tr, d, {}) == g
+    checks = physical_checks(grm, tr, d, g, {})
+    # the old default admitted 17 teeth: too few for a spur gear; a 17:17 bevel gear has 24 virtual teeth
+    spur_teeth = {z for p in d["pairs"] if p["kind"] != "bevel" for z in p["teeth"]}
+    assert checks["undercut"] is (min(spur_teeth, default=18) >= 18)
+
+
+def test_two_equal_bevel_pairs_of_one_group_collide():
+    # fig3 carrier 2 bevel: [7,8] and [9,3] 18:18 between the same axes a, b share the apex, and
+    # equal cones at equal cone distances: 7 and 9 (coaxial, on a) or 8 and 3 (on b) point the same
+    # way whichever flip
+    grm, d = search_design(SEARCH_DESIGNS[2])
+    checks = physical_checks(grm, train_json(grm), d, layout(grm, train_json(grm), d, {}), {})
+    assert failing(checks) == ["bevel_cones"]
+    grm, d = search_design(SEARCH_DESIGNS[3])  # all spur, 18 and 19 teeth
+    assert failing(physical_checks(grm, train_json(grm), d, layout(grm, train_json(grm), d, {}), {})) == []
+
+
+def test_assess_gives_geometry_checks_efficiency_and_warnings():
+    a = assess(FIG3, SAMPLE_TRAIN, SAMPLE_DESIGN, SAMPLE_OPTIONS)
+    assert a["layout_error"] is None and failing(a["checks"]) == [] and a["warnings"] == []
+    assert a["geometry"] == layout(FIG3, SAMPLE_TRAIN, SAMPLE_DESIGN, SAMPLE_OPTIONS)
+    assert [x["efficiency_exact"] for x in a["efficiency"]["inputs"]] == ["1", "93/100", "99/100"]
+    b = assess(TRIANGLE, train_json(TRIANGLE), _triangle([40, 62]), SAMPLE_OPTIONS)
+    assert b["geometry"] is None and "cannot close" in b["layout_error"] and "\n" not in b["layout_error"]
+    assert not b["checks"]["planar_closure"]
+    c = assess(FIG3, train_json(FIG3, PLANET6), _two_idlers(cd="70"), SAMPLE_OPTIONS)
+    # no geometry: the checks that need positions (or cone directions) are not shown to hold
+    assert c["geometry"] is None and "idlers" in c["layout_error"] or "bridge" in c["layout_error"]
+    assert failing(c["checks"]) == ["bevel_cones", "centre_distances", "idlers", "planar_closure"]

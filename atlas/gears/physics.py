@@ -680,3 +680,23 @@ def _idlers(ctx: _Ctx) -> bool:
                     if s.plane == b.plane and s.axis not in neighbour_axes and not _clear(b, s, cl):
                         return False
     return True
+
+
+def assess(grm: GRM, train: dict, design: dict, options: dict | None = None) -> dict:
+    """Layout, physical checks, efficiency and warnings of one design: ``{"geometry": dict | None,
+    "checks": {name: bool}, "layout_error": str | None, "efficiency": dict, "warnings": [str]}``.
+    A layout that cannot exist leaves ``geometry`` None, names why in ``layout_error`` and fails the
+    check it belongs to."""
+    from .efficiency import efficiency, warnings
+    from .geometry import LayoutError, layout
+
+    try:
+        geometry, error = layout(grm, train, design, options), None
+    except LayoutError as e:
+        geometry, error = None, e
+    checks = physical_checks(grm, train, design, geometry, options)
+    if error is not None:
+        checks[error.check] = False
+    eff = efficiency(grm, design, options)
+    return {"geometry": geometry, "checks": checks, "layout_error": None if error is None else str(error),
+            "efficiency": eff, "warnings": warnings(design, eff, options)}
