@@ -566,3 +566,21 @@ def test_assess_gives_geometry_checks_efficiency_and_warnings():
     # no geometry: the checks that need positions (or cone directions) are not shown to hold
     assert c["geometry"] is None and "idlers" in c["layout_error"] or "bridge" in c["layout_error"]
     assert failing(c["checks"]) == ["bevel_cones", "centre_distances", "idlers", "planar_closure"]
+
+
+def test_a_shared_bevel_gear_at_another_shaft_angle():
+    # shaft angle 60: link 6 (18) meshes 7 (18) with s = -1 (cone axes 60 apart) and 9 with s = +1
+    # (120 apart): one pitch cone of 30 degrees needs cos 60 = (N9 - N7) / (2 N6), N9 = 36
+    d = copy.deepcopy(SAMPLE_DESIGN)
+    d["groups"][1]["shaft_angle_deg"] = "60"
+    d["pairs"][3].update({"teeth": [18, 36], "ratio": "2"})
+    d["gears"][6]["teeth"] = 36
+    opts = dict(SAMPLE_OPTIONS, shaft_angle_deg="60")
+    g, checks = run(FIG3, SAMPLE_TRAIN, d, opts)
+    assert failing(checks) == []
+    assert gear(g, 5)["cone_angle_deg"] == pytest.approx(30, abs=1e-6)
+    assert gear(g, 4)["cone_angle_deg"] == pytest.approx(30, abs=1e-6)
+    assert gear(g, 6)["cone_angle_deg"] == pytest.approx(90, abs=1e-6)  # 36 teeth against 18 at 120: a crown gear
+    d["pairs"][3].update({"teeth": [18, 35], "ratio": "35/18"})
+    d["gears"][6]["teeth"] = 35
+    assert not run(FIG3, SAMPLE_TRAIN, d, opts)[1]["bevel_cones"]
