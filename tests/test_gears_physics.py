@@ -34,6 +34,20 @@ def gear(geom, gi, role="gear", copy_=0):
     return next(e for e in geom["gears"] if e["gear"] == gi and e["role"] == role and e.get("copy", 0) == copy_)
 
 
+def fig3_design(changes=None, shares=((6, [[7, 6], [6, 9]]),), centre=None):
+    """The contract's sample as build_design specs (two modules on carrier 2, link 6 one bevel
+    gear), with ``changes``: pair -> spec fields replaced."""
+    specs = [
+        {"pair": [7, 8], "teeth": [20, 60], "kind": "external"},
+        {"pair": [9, 3], "teeth": [32, 96], "kind": "internal", "ring": 3, "module": "1.25"},
+        {"pair": [7, 6], "teeth": [18, 18], "kind": "bevel", "sign": -1},
+        {"pair": [6, 9], "teeth": [18, 18], "kind": "bevel", "sign": 1},
+        {"pair": [8, 4], "teeth": [18, 18], "kind": "external"}]
+    for sp in specs:
+        sp.update((changes or {}).get(tuple(sp["pair"]), {}))
+    return build_design(FIG3, specs, shares=list(shares), centre=centre)
+
+
 # --------------------------------------------------------------------------- dimensions
 
 
@@ -130,12 +144,7 @@ def test_undercut_rejects_a_17_tooth_pinion():
 
 def test_undercut_rejects_a_bevel_gear_by_its_virtual_teeth():
     # 12:40 at 90 degrees: z_v = 12 / cos(atan(12/40)) = 12.5 < 17.1, though 40 teeth are plenty
-    d = build_design(FIG3, [
-        {"pair": [7, 8], "teeth": [20, 60], "kind": "external"},
-        {"pair": [9, 3], "teeth": [32, 96], "kind": "internal", "ring": 3, "module": "1.25"},
-        {"pair": [7, 6], "teeth": [12, 40], "kind": "bevel", "sign": -1},
-        {"pair": [6, 9], "teeth": [40, 12], "kind": "bevel", "sign": 1},
-        {"pair": [8, 4], "teeth": [18, 18], "kind": "external"}], shares=[(6, [[7, 6], [6, 9]])])
+    d = fig3_design({(7, 6): {"teeth": [12, 40]}, (6, 9): {"teeth": [40, 12]}})
     _, checks = run(FIG3, train_json(FIG3, PLANET6), d)
     assert failing(checks) == ["undercut"]
 
@@ -166,12 +175,7 @@ def test_internal_gears_rejects_a_tooth_difference_below_12():
 
 
 def _ring_with_idler(ring_teeth):
-    return build_design(FIG3, [
-        {"pair": [7, 8], "teeth": [20, 60], "kind": "external"},
-        {"pair": [9, 3], "teeth": [18, ring_teeth], "kind": "internal", "ring": 3, "module": "1.25", "idler_teeth": [20]},
-        {"pair": [7, 6], "teeth": [18, 18], "kind": "bevel", "sign": -1},
-        {"pair": [6, 9], "teeth": [18, 18], "kind": "bevel", "sign": 1},
-        {"pair": [8, 4], "teeth": [18, 18], "kind": "external"}], shares=[(6, [[7, 6], [6, 9]])])
+    return fig3_design({(9, 3): {"teeth": [18, ring_teeth], "idler_teeth": [20]}})
 
 
 def test_internal_gears_rejects_a_pinion_that_leaves_its_ring():
@@ -277,13 +281,7 @@ def test_planar_closure_rejects_a_gear_that_hits_another_shaft():
 
 
 def _two_idlers(cd="23", idlers=(20, 20)):
-    return build_design(FIG3, [
-        {"pair": [7, 8], "teeth": [20, 60], "kind": "external"},
-        {"pair": [9, 3], "teeth": [32, 96], "kind": "internal", "ring": 3, "module": "1.25"},
-        {"pair": [7, 6], "teeth": [18, 18], "kind": "bevel", "sign": -1},
-        {"pair": [6, 9], "teeth": [18, 18], "kind": "bevel", "sign": 1},
-        {"pair": [8, 4], "teeth": [20, 20], "kind": "external", "idler_teeth": list(idlers)}],
-        shares=[(6, [[7, 6], [6, 9]])], centre={2: cd})
+    return fig3_design({(8, 4): {"teeth": [20, 20], "idler_teeth": list(idlers)}}, centre={2: cd})
 
 
 def test_idlers_are_placed_meshing_their_neighbours():
@@ -328,13 +326,7 @@ def test_idlers_rejects_a_17_tooth_idler_and_missing_idlers():
 
 def test_an_idler_chain_that_cannot_reach_raises():
     tr = train_json(FIG3, PLANET6)
-    d = build_design(FIG3, [
-        {"pair": [7, 8], "teeth": [20, 60], "kind": "external"},
-        {"pair": [9, 3], "teeth": [32, 96], "kind": "internal", "ring": 3, "module": "1.25"},
-        {"pair": [7, 6], "teeth": [18, 18], "kind": "bevel", "sign": -1},
-        {"pair": [6, 9], "teeth": [18, 18], "kind": "bevel", "sign": 1},
-        {"pair": [8, 4], "teeth": [20, 20], "kind": "external", "idler_teeth": [20, 20]}],
-        shares=[(6, [[7, 6], [6, 9]])], centre={2: "70"})  # 20 + 20 + 20 mm of chain < 70
+    d = _two_idlers(cd="70")  # 20 + 20 + 20 mm of chain < 70
     with pytest.raises(LayoutError) as err:
         layout(FIG3, tr, d, SAMPLE_OPTIONS)
     assert err.value.check == "idlers"
@@ -347,12 +339,7 @@ def test_bevel_cones_rejects_overlapping_cones_at_one_apex():
     # link 6 two bevel gears: [7,6] 17:18 and [6,9] 17:18; gear 6' (18, 46.6 degrees, axis d) and
     # gear 9 (18, 46.6 degrees, axis a) do not mesh, and 46.6 + 46.6 > 90
     tr = train_json(FIG3, PLANET6)
-    d = build_design(FIG3, [
-        {"pair": [7, 8], "teeth": [20, 60], "kind": "external"},
-        {"pair": [9, 3], "teeth": [32, 96], "kind": "internal", "ring": 3, "module": "1.25"},
-        {"pair": [7, 6], "teeth": [17, 18], "kind": "bevel", "sign": -1},
-        {"pair": [6, 9], "teeth": [17, 18], "kind": "bevel", "sign": -1},
-        {"pair": [8, 4], "teeth": [18, 18], "kind": "external"}])
+    d = fig3_design({(7, 6): {"teeth": [17, 18]}, (6, 9): {"teeth": [17, 18], "sign": -1}}, shares=())
     g, checks = run(FIG3, tr, d)
     assert gear(g, 5)["cone_angle_deg"] == gear(g, 7)["cone_angle_deg"] == pytest.approx(math.degrees(math.atan(18 / 17)), abs=1e-6)
     assert "bevel_cones" in failing(checks)

@@ -596,25 +596,10 @@ def _bevels(pairs, gears, groups, opts: Options, gear_out: list) -> None:
             if gi not in cone:
                 cone[gi] = bevel_dimensions(z, zo, p["module"], S, opts.addendum)
                 info[gi] = (p["carrier"], tuple(sorted(p["axes"])))
-    # apex components: groups of one carrier joined by shared gears
-    uf: dict = {}
+    from .physics import bevel_apexes  # physics imports this module
 
-    def find(x):
-        uf.setdefault(x, x)
-        while uf[x] != x:
-            uf[x] = uf[uf[x]]
-            x = uf[x]
-        return x
-
-    for p in bev:
-        for gi in p["gears"]:
-            uf[find(("g", gi))] = find(("grp", p["group"]))
-    apexes: dict = {}
-    for p in bev:
-        apexes.setdefault(find(("grp", p["group"])), []).append(p)
     sigma: dict = {}
-    for key in sorted(apexes, key=lambda k: min(q["group"] for q in apexes[k])):
-        ps = apexes[key]
+    for ps in bevel_apexes(pairs):
         gs = sorted({gi for p in ps for gi in p["gears"]})
         # sets tied by pairs, with relative signs
         rel: dict = {}

@@ -430,24 +430,29 @@ def _plane_conflicts(ctx: _Ctx, bodies: dict, mesh: set, shafts: dict) -> list[t
     return out
 
 
-def _apexes(ctx: _Ctx) -> list[list[dict]]:
-    uf: dict = {}
-
-    def find(x):
-        uf.setdefault(x, x)
-        while uf[x] != x:
-            uf[x] = uf[uf[x]]
-            x = uf[x]
-        return x
-
-    bev = [p for p in ctx.pairs if p["kind"] == "bevel"]
+def bevel_apexes(pairs: list[dict]) -> list[list[dict]]:
+    """The bevel pairs of each apex: the groups of a carrier joined by shared gears (a group's two
+    axes meet in one point; a shared gear has one cone, so one apex). Ordered by first group."""
+    bev = [p for p in pairs if p["kind"] == "bevel"]
+    groups_of: dict = {}  # gear -> its groups
     for p in bev:
         for gi in p["gears"]:
-            uf[find(("g", gi))] = find(("grp", p["group"]))
+            groups_of.setdefault(gi, set()).add(p["group"])
+    root: dict = {}  # group -> the first group of its apex
+    for start in sorted({p["group"] for p in bev}):
+        if start in root:
+            continue
+        root[start], todo = start, [start]
+        while todo:
+            g = todo.pop()
+            for gi in sorted({gi for p in bev if p["group"] == g for gi in p["gears"]}):
+                for g2 in sorted(groups_of[gi] - set(root)):
+                    root[g2] = start
+                    todo.append(g2)
     out: dict = {}
     for p in bev:
-        out.setdefault(find(("grp", p["group"])), []).append(p)
-    return [out[k] for k in sorted(out, key=repr)]
+        out.setdefault(root[p["group"]], []).append(p)
+    return sorted(out.values(), key=lambda ps: min(q["group"] for q in ps))
 
 
 def bevel_cone_data(pairs: list[dict], gears: dict, shaft_deg, addendum) -> dict | None:
@@ -539,7 +544,7 @@ def _bevel_cones(ctx: _Ctx) -> bool:
     cone = bevel_cone_data(bev, ctx.gears, lambda p: _shaft_deg(ctx, p), ctx.opts.addendum)
     if cone is None:
         return False
-    for ps in _apexes(ctx):
+    for ps in bevel_apexes(ctx.pairs):
         gs = {gi for p in ps for gi in p["gears"]}
         if bevel_conflicts(ps, ctx.gears, {g: ctx.sigma[g] for g in gs}, cone, lambda p: _shaft_deg(ctx, p), ctx.opts.clearance_mm):
             return False
