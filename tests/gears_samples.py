@@ -45,7 +45,7 @@ from atlas.gears.model import train_of as _train_of
 
 
 def train_json(grm, planet_links=()):
-    """The contract's ``train`` of a GRM (planet links given by the test)."""
+    """The ``train`` record (grm-atlas gears --format json) of a GRM (planet links given by the test)."""
     tr = _train_of(_analyse(grm))
     groups = [{"group": g.index, "carrier": g.carrier, "axes": list(g.axes),
                "pairs": [[tr.pairs[i].j, tr.pairs[i].k] for i in g.pairs], "link_length": None} for g in tr.groups]
@@ -122,7 +122,7 @@ SEARCH_DESIGNS = [
 
 
 def search_design(entry):
-    """(grm, design) of a SEARCH_DESIGNS entry in the contract's form."""
+    """(grm, design) of a SEARCH_DESIGNS entry as a design record."""
     from atlas.model import load_example
 
     target, pairs, shared, A = entry

@@ -1,5 +1,5 @@
 """Gear dimensions, the layout and the physical checks of gear-train designs, and the efficiency
-estimate: every check passes the contract's sample design and rejects a design built to violate it."""
+estimate: every check passes the sample design of Fig. 3d's geometry (two modules, no idler) and rejects a design built to violate it."""
 from __future__ import annotations
 
 import copy
@@ -35,7 +35,7 @@ def gear(geom, gi, role="gear", copy_=0):
 
 
 def fig3_design(changes=None, shares=((6, [[7, 6], [6, 9]]),), centre=None):
-    """The contract's sample as build_design specs (two modules on carrier 2, link 6 one bevel
+    """The sample design as build_design specs (two modules on carrier 2, link 6 one bevel
     gear), with ``changes``: pair -> spec fields replaced."""
     specs = [
         {"pair": [7, 8], "teeth": [20, 60], "kind": "external"},

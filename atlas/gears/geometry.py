@@ -12,6 +12,7 @@ module returns; nothing here decides whether a design passes.
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -73,7 +74,7 @@ class Options:
 
 
 def parse_options(options: dict | None) -> Options:
-    """The options of the contract with their defaults (20 degrees, 90 degrees, ISO 53, 0.5 mm)."""
+    """The options of ``grm-atlas gears --format json`` with their defaults (20 degrees, 90 degrees, ISO 53, 0.5 mm)."""
     o = options or {}
     lengths = []
     for ln in o.get("lengths") or []:
@@ -424,14 +425,13 @@ def _place_chain(ends: tuple[_Disc, _Disc], dists: list[float], idlers: list[flo
 
 
 def layout(grm: GRM, train: dict, design: dict, options: dict | None = None) -> dict:
-    """The ``geometry`` object of a design (docs: GEARS_CONTRACT): axis positions per carrier
+    """The ``geometry`` object of a design in ``grm-atlas gears --format json``: axis positions per carrier
     plane, every gear with its diameters and placements, idlers, planet copies, bevel cone angles
     and directions. Deterministic. Raises :class:`LayoutError` when no layout exists."""
     opts = parse_options(options)
     st = analyse(grm)
     pairs, gears, groups = _design_index(design)
     n_planets = int(design.get("planets", opts.planets))
-    clearance = float(opts.clearance_mm)
     graph = _spur_graph(pairs, groups)
 
     # ---- spur axes, per carrier, per connected set of parallel axes
@@ -546,7 +546,7 @@ def layout(grm: GRM, train: dict, design: dict, options: dict | None = None) -> 
                 for e in gear_out:
                     if e["link"] != link or e["role"] != "gear":
                         continue
-                    cp = dict(e)
+                    cp = copy.deepcopy(e)
                     cp.update({"role": "planet", "copy": i})
                     if e["kind"] == "bevel":
                         cp["rotation_deg"] = _r6(360.0 * i / n_planets)
@@ -561,7 +561,7 @@ def layout(grm: GRM, train: dict, design: dict, options: dict | None = None) -> 
                     pr = tuple(ie["pair"])
                     if link in pr and ie.get("copy") is None and ie["placements"][0]["carrier"] == c:
                         pi = next(q for q, p in enumerate(pairs) if tuple(p["pair"]) == pr)
-                        cp = dict(ie)
+                        cp = copy.deepcopy(ie)
                         cp["copy"] = i
                         cp["placements"] = [{"carrier": c, "centre_mm": _pt(_rot(idler_pos[(pi, ie["index"])],
                                                                                  positions[(c, cax)], ang))}]

@@ -1,6 +1,6 @@
 """The physical checks of a gear-train design, apart from the search and from the layout.
 
-:func:`physical_checks` reads a design record (contract of ``grm-atlas gears --format json``), the
+:func:`physical_checks` reads a design record of ``grm-atlas gears --format json``, the
 ``geometry`` that :func:`atlas.gears.geometry.layout` returned for it (or ``None`` when the
 layout failed) and the GRM, and recomputes every dimension from teeth, modules and the options
 (exact Fractions where the quantity is rational) and every distance from the returned positions.
