@@ -471,6 +471,10 @@ def test_efficiency_of_the_sample_and_its_joint_torques():
     # input 5: [7,8] and [8,4] carry all the power, the two bevel meshes half each (a differential)
     assert F(by[5]["efficiency_exact"]) == 1 - F(2, 100) - F(2, 100) - 2 * F(1, 2) * F(3, 100)
     assert warnings(SAMPLE_DESIGN, e, SAMPLE_OPTIONS) == []
+    # other mesh efficiencies: input 9's one internal mesh
+    e = efficiency(FIG3, SAMPLE_DESIGN, dict(SAMPLE_OPTIONS, mesh_efficiency={"internal": "0.995"}))
+    assert e["mesh_efficiency"]["internal"] == "199/200"
+    assert next(x for x in e["inputs"] if x["input"] == 9)["efficiency_exact"] == "199/200"
 
 
 def test_each_idler_is_one_mesh_more():

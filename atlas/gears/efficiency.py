@@ -38,10 +38,12 @@ def _fr(x: Fraction) -> str:
     return str(x.numerator) if x.denominator == 1 else f"{x.numerator}/{x.denominator}"
 
 
-def _solve(M: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
-    """Exact Gaussian elimination; raises ZeroDivisionError when M is singular."""
+def _solve(M: list[list[Fraction]], B: list[list[Fraction]]) -> list[list[Fraction]]:
+    """X with M X = B (B given by rows, one column per right-hand side), by exact Gauss-Jordan
+    elimination; raises ZeroDivisionError when M is singular."""
     n = len(M)
-    A = [row[:] + [b[i]] for i, row in enumerate(M)]
+    k = len(B[0]) if B else 0
+    A = [row[:] + B[i][:] for i, row in enumerate(M)]
     for col in range(n):
         piv = next((r for r in range(col, n) if A[r][col] != 0), None)
         if piv is None:
@@ -49,21 +51,31 @@ def _solve(M: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
         A[col], A[piv] = A[piv], A[col]
         pr = A[col]
         inv = 1 / pr[col]
+        for c2 in range(col, n + k):
+            pr[c2] *= inv
         for r in range(n):
             if r != col and A[r][col] != 0:
-                f = A[r][col] * inv
+                f = A[r][col]
                 row = A[r]
-                for c2 in range(col, n + 1):
+                for c2 in range(col, n + k):
                     if pr[c2]:
                         row[c2] -= f * pr[c2]
-    return [A[i][n] / A[i][i] for i in range(n)]
+    return [A[i][n:] for i in range(n)]
+
+
+def mesh_efficiencies(options: dict | None = None) -> dict[str, Fraction]:
+    """Efficiency of one mesh by kind: the defaults, overridden by ``options["mesh_efficiency"]``."""
+    eff = dict(MESH_EFFICIENCY)
+    for k, v in ((options or {}).get("mesh_efficiency") or {}).items():
+        if k not in eff:
+            raise GRMError(f"mesh_efficiency: unknown mesh kind {k!r} (external, internal, bevel)")
+        eff[k] = frac(v)
+    return eff
 
 
 def pair_losses(design: dict, options: dict | None = None) -> dict[tuple[int, int], Fraction]:
     """(j, k) -> the pair's first-order loss ``sum over its meshes of (1 - eta_mesh)``."""
-    eff = dict(MESH_EFFICIENCY)
-    for k, v in ((options or {}).get("mesh_efficiency") or {}).items():
-        eff[k] = frac(v)
+    eff = mesh_efficiencies(options)
     out = {}
     for p in design["pairs"]:
         n = int(p.get("idlers") or 0)
@@ -100,27 +112,28 @@ def efficiency(grm: GRM, design: dict, options: dict | None = None) -> dict:
     joints = [col[v] for v in grm.primary[1:]]
     inputs = [col[v] for v in grm.inputs]
     free = [i for i in range(len(variables)) if i not in inputs]
+    nv, nin = len(variables), len(inputs)
+    try:
+        # kinematics: each input at 1 with the others held (one right-hand side per input)
+        kin = _solve([[C[p][f] for f in free] for p in range(P)], [[-C[p][inputs[ci]] for ci in range(nin)] for p in range(P)])
+        # statics: C^T lambda + (joint loads) = -(unit torque on the input)
+        M = [[C[p][v] for p in range(P)] + [Fraction(1 if joints[r] == v else 0) for r in range(len(joints))] for v in range(nv)]
+        sta = _solve(M, [[Fraction(-1 if v == inputs[ci] else 0) for ci in range(nin)] for v in range(nv)])
+    except ZeroDivisionError:
+        kin = sta = None
     out = []
     for ci, link in enumerate(grm.inputs):
         entry = {"input": link, "column": ci}
-        try:
-            # kinematics: input ci at 1, the others held
-            w = [Fraction(0)] * len(variables)
-            w[inputs[ci]] = Fraction(1)
-            sol = _solve([[C[p][f] for f in free] for p in range(P)], [-C[p][inputs[ci]] for p in range(P)])
-            for f, x in zip(free, sol):
-                w[f] = x
-            # statics: C^T lambda + (joint loads) = -(unit torque on input ci)
-            M = []
-            for v in range(len(variables)):
-                M.append([C[p][v] for p in range(P)] + [Fraction(1 if joints[r] == v else 0) for r in range(len(joints))])
-            rhs = [Fraction(-1 if v == inputs[ci] else 0) for v in range(len(variables))]
-            sol = _solve(M, rhs)
-            lam, loads = sol[:P], sol[P:]
-        except ZeroDivisionError:
+        if kin is None:
             entry.update({"efficiency": None, "efficiency_exact": None, "meshes": [], "joint_torques": None})
             out.append(entry)
             continue
+        w = [Fraction(0)] * nv
+        w[inputs[ci]] = Fraction(1)
+        for f, row in zip(free, kin):
+            w[f] = row[ci]
+        lam = [sta[p][ci] for p in range(P)]
+        loads = [sta[P + r][ci] for r in range(len(joints))]
         meshes, loss, worst = [], Fraction(0), Fraction(0)
         for p, c in enumerate(st.circuits):
             qdot = sum((s * w[col[v]] for v, s in c.path_j), Fraction(0))
@@ -137,7 +150,7 @@ def efficiency(grm: GRM, design: dict, options: dict | None = None) -> dict:
         out.append(entry)
     return {
         "method": "first-order virtual power: eta = 1 - sum (1 - eta_mesh) |P_mesh in carrier frame| / P_in",
-        "mesh_efficiency": {k: _fr(v) for k, v in sorted(MESH_EFFICIENCY.items())},
+        "mesh_efficiency": {k: _fr(v) for k, v in sorted(mesh_efficiencies(options).items())},
         "inputs": out,
     }
 
