@@ -575,3 +575,31 @@ def test_a_shared_bevel_gear_at_another_shaft_angle():
     d["pairs"][3].update({"teeth": [18, 35], "ratio": "35/18"})
     d["gears"][6]["teeth"] = 35
     assert not run(FIG3, SAMPLE_TRAIN, d, opts)[1]["bevel_cones"]
+
+
+# A 2-DOF GRM whose carrier 2 holds a quadrilateral of parallel axes a-c-b-e-a: [5,8] a-c,
+# [8,3] c-b, [3,9] b-e, [9,7] e-a (a flexible polygon: one free direction).
+QUAD = GRM((1, 2, 3), (2, 5), ((1, 2, "a"), (2, 3, "b"), (1, 5, "a"), (2, 8, "c"), (2, 9, "e"), (1, 7, "a")),
+           ((5, 8), (8, 3), (3, 9), (9, 7)), "quadrilateral")
+
+
+def _quad(teeth_97):
+    return build_design(QUAD, [
+        {"pair": [5, 8], "teeth": [30, 20], "kind": "external"},
+        {"pair": [8, 3], "teeth": [20, 30], "kind": "external"},
+        {"pair": [3, 9], "teeth": [30, 20], "kind": "external"},
+        {"pair": [9, 7], "teeth": teeth_97, "kind": "external"}])
+
+
+def test_planar_closure_closes_a_quadrilateral():
+    tr = train_json(QUAD)
+    g, checks = run(QUAD, tr, _quad([20, 30]))
+    assert failing(checks) == []
+    pos = {a["axis"]: a["position_mm"] for a in g["axes"]}
+    for u, v in (("a", "c"), ("c", "b"), ("b", "e"), ("e", "a")):
+        assert math.dist(pos[u], pos[v]) == pytest.approx(25, abs=1e-6)
+    # a-b is no pair: its gears keep clear of each other's shafts (a rhombus, not folded flat)
+    assert math.dist(pos["a"], pos["b"]) > 16 + 5 + 0.5
+    with pytest.raises(LayoutError):  # e-a 80 mm > 25 + 25 + 25
+        layout(QUAD, tr, _quad([60, 100]), SAMPLE_OPTIONS)
+    assert not physical_checks(QUAD, tr, _quad([60, 100]), None, SAMPLE_OPTIONS)["planar_closure"]
