@@ -229,11 +229,13 @@ TRIANGLE = GRM((1, 2, 3), (2, 5), ((1, 2, "a"), (2, 3, "b"), (1, 5, "a"), (2, 8,
                ((5, 8), (8, 3), (7, 3)), "triangle")
 
 
+def _externals(grm, teeth: dict):
+    """A design of external spur pairs, module 1: pair -> teeth."""
+    return build_design(grm, [{"pair": list(pr), "teeth": list(t), "kind": "external"} for pr, t in teeth.items()])
+
+
 def _triangle(ab_teeth):
-    return build_design(TRIANGLE, [
-        {"pair": [5, 8], "teeth": [30, 20], "kind": "external"},
-        {"pair": [8, 3], "teeth": [20, 30], "kind": "external"},
-        {"pair": [7, 3], "teeth": ab_teeth, "kind": "external"}])
+    return _externals(TRIANGLE, {(5, 8): (30, 20), (8, 3): (20, 30), (7, 3): ab_teeth})
 
 
 def test_planar_closure_places_a_triangle_of_centre_distances():
@@ -584,11 +586,7 @@ QUAD = GRM((1, 2, 3), (2, 5), ((1, 2, "a"), (2, 3, "b"), (1, 5, "a"), (2, 8, "c"
 
 
 def _quad(teeth_97):
-    return build_design(QUAD, [
-        {"pair": [5, 8], "teeth": [30, 20], "kind": "external"},
-        {"pair": [8, 3], "teeth": [20, 30], "kind": "external"},
-        {"pair": [3, 9], "teeth": [30, 20], "kind": "external"},
-        {"pair": [9, 7], "teeth": teeth_97, "kind": "external"}])
+    return _externals(QUAD, {(5, 8): (30, 20), (8, 3): (20, 30), (3, 9): (30, 20), (9, 7): teeth_97})
 
 
 def test_planar_closure_closes_a_quadrilateral():
