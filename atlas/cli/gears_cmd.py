@@ -177,8 +177,8 @@ def _print_design(train, specs, f, numbered=True):
             what = f"link {grp.link_length} length" if grp.link_length is not None else "centre distance"
             click.echo(f"    carrier {grp.carrier} axes {','.join(grp.axes)}: {what} {mm(a)} mm")
     if d.efficiency:
-        per = d.efficiency.get("per_input", {})
-        click.echo("    efficiency (estimate): " + ", ".join(f"input {k} {v}" for k, v in per.items()))
+        click.echo("    efficiency estimate per actuator: " + ", ".join(
+            f"input {e['input']} {e['efficiency']:.3f}" for e in d.efficiency.get("inputs", [])))
     for w in d.warnings:
         click.echo(f"    warning: {w}")
     click.echo("    A = [" + "; ".join(", ".join(fr(x) for x in row) for row in d.matrix) + "]")

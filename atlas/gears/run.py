@@ -216,7 +216,7 @@ def options_json(opts: Options) -> dict:
             "modules": [mm(m) for m in opts.modules], "planets": opts.planets,
             "addendum": mm(ADDENDUM), "dedendum": mm(DEDENDUM), "clearance_mm": mm(opts.clearance),
             "lengths": [{"group": g, "mm": mm(a)} for g, a in opts.lengths],
-            "min_teeth": opts.z_min, "min_ring_teeth": opts.ring_min, "max_gain": mm(opts.max_gain), "work": opts.work}
+            "min_teeth": opts.z_min, "min_ring_teeth": opts.ring_min, "gain_bound": mm(opts.max_gain), "work": opts.work}
 
 
 def train_json(train) -> dict:
@@ -357,7 +357,26 @@ def _reachable(a: Fraction, opts: Options) -> bool:
 
 
 def buildable(grm: GRM, train, opts: Options):
-    """The physical side of a design, written apart from the search: the layout (positions of
-    axes, idlers and planets), the physical checks and the efficiency estimate; the checks join
-    the design's checks, so that a design failing one is discarded."""
-    return None
+    """The physical side of a design, written apart from the search (atlas.gears.geometry,
+    physics, efficiency), working from the design's JSON alone: the layout (positions of axes,
+    idlers and planets, bevel cones), the physical checks and the efficiency estimate. The checks
+    join the design's checks, so that a design failing one is discarded; the warnings (near-locked
+    differentials, gains beyond --max-gain) rank it after the designs without."""
+    from .physics import assess
+
+    tj = train_json(train)
+    oj = options_json(opts)
+
+    def physical(d) -> None:
+        dj = d.to_json(train)
+        for g in dj["groups"]:
+            if g["kind"] == "bevel":
+                g["shaft_angle_deg"] = mm(opts.shaft_angle)
+        res = assess(grm, tj, dj, oj)
+        for k, v in res["checks"].items():
+            d.checks[k] = bool(d.checks.get(k, True) and v)
+        d.geometry = res["geometry"]
+        d.efficiency = res["efficiency"]
+        d.warnings = list(res["warnings"])
+
+    return physical
