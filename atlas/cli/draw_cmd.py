@@ -58,22 +58,64 @@ def _flatten(placements):
 @click.option("-o", "--output", "output", required=True, metavar="OUT", help="Output file: .svg, .png or .pdf.")
 @click.option("--units", "units", is_flag=True, help="Shade each unit of the GRM's decomposition.")
 @click.option("--db", default=None, metavar="URL", help="Atlas to look KEY up in (default: $ATLAS_DB, else db/atlas.sqlite).")
-def draw_command(file, example, output, units, db):
+@click.option("--design", "design", type=int, default=None, metavar="N",
+              help="FILE is a saved `gears --format json`: draw its design of rank N (default 1) as a gear-train schematic (.svg).")
+def draw_command(file, example, output, units, db, design):
     """Draw the GRM stored under KEY, or given in FILE (JSON; '-' reads stdin), in the paper's style.
 
     Primary links are solid circles in a row from the base, input links solid rectangles, other
     links hollow circles; turning pairs are thin lines labelled with their axis, gear pairs heavy
-    lines."""
+    lines.
+
+    A FILE saved from `grm-atlas gears --format json` (it has a 'designs' key) is drawn as the
+    functional representation of one design (--design N, default 1): frame, shafts, bearings,
+    links as bars and the gears to scale (docs/GEARS.md)."""
     if file is None and example is None:
         raise click.UsageError("give a KEY, a FILE (or '-' for stdin) or --example NAME")
     if file is not None and example is not None:
         raise click.UsageError("give a KEY or FILE, or --example NAME, not both")
     from ..draw import output_format, draw
 
+    saved = _saved_gears(file) if file is not None else None
+    if saved is not None:
+        _draw_saved_design(saved, design, output, units)
+        return
+    if design is not None:
+        raise GRMError("--design: FILE is not a saved `gears --format json` (it has no 'designs' key)")
     output_format(output, None)  # a bad suffix fails before any work
     grm = resolve_grm(file, example, db)
     groups = decomposition_units(grm) if units else None
     draw(grm, output, units=groups)
+    click.echo(f"wrote {output}")
+
+
+def _saved_gears(ref: str):
+    """The parsed JSON when FILE is a saved gears result (a 'designs' key), else None."""
+    import json
+
+    if ref == "-" or not os.path.isfile(ref):
+        return None  # stdin and keys go the GRM way
+    try:
+        with open(ref, encoding="utf-8") as fh:
+            obj = json.load(fh)
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None  # read_grm names the problem
+    return obj if isinstance(obj, dict) and "designs" in obj else None
+
+
+def _draw_saved_design(obj: dict, rank, output: str, units: bool) -> None:
+    from ..gears.schematic import draw_design_file
+
+    if units:
+        raise GRMError("--units draws a GRM's graph, not a saved gear-train design")
+    if not output.lower().endswith(".svg"):
+        raise GRMError(f"output {output}: a gear-train schematic is written as .svg")
+    svg = draw_design_file(obj, 1 if rank is None else rank)
+    try:
+        with open(output, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(svg)
+    except OSError as exc:
+        raise GRMError(f"cannot write {output}: {exc.strerror or exc}") from None
     click.echo(f"wrote {output}")
 
 
