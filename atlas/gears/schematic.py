@@ -840,34 +840,54 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
             continue
         placed_links.add(c)
         if orient.get(lab) == "V":
-            xx, zz = coord[lab] + r * step, e[0] + (e[1] - e[0]) * 0.5
-            # beside the shaft, in a gap between levels
-            zz = _gap_level(layers, e[0], e[1])
-            cv.circle_px(xx, zz, 7, gid=f"link-label-{c}", stroke=colour[c], dx=10 + 3 * r, dy=0)
-            cv.text(xx, zz, str(c), anchor="middle", size=9, dx=10 + 3 * r, dy=3.2, weight="bold", fill=colour[c])
+            xx = coord[lab]
+            # beside the shaft, in a gap between levels, clear of the labels written so far
+            zz, dx = _free_spot(cv, s, _gaps(layers, e[0], e[1]), xx, 10 + 3 * r)
+            cv.circle_px(xx, zz, 7, gid=f"link-label-{c}", stroke=colour[c], dx=dx, dy=0)
+            cv.text(xx, zz, str(c), anchor="middle", size=9, dx=dx, dy=3.2, weight="bold", fill=colour[c])
         else:
             xx, zz = e[1], coord[lab] + r * step
             cv.circle_px(xx, zz, 7, gid=f"link-label-{c}", stroke=colour[c], dx=10, dy=-10)
             cv.text(xx, zz, str(c), anchor="middle", size=9, dx=10, dy=-6.8, weight="bold", fill=colour[c])
-    for c in links:
-        if c not in placed_links and c != L.base:
-            # a link drawn nowhere else (no gear, no bar): named in the legend line
-            placed_links.add(c)
 
     return _emit(cv, s, L, title, design)
 
 
-def _gap_level(layers, lo, hi):
-    """A level between lo and hi that is in a gap between layers (for a link's number)."""
+def _gaps(layers, lo, hi) -> list[float]:
+    """Levels between lo and hi in the gaps between layers, widest gap first."""
     occupied = sorted((ly["lo"], ly["hi"] + (ly.get("web") or 0)) for ly in layers if ly["frame"] == "V")
-    best, best_w = (lo + hi) / 2, -1.0
-    prev = lo
+    out, prev = [], lo
     for a, b in occupied + [(hi, hi)]:
-        a2, b2 = max(a, lo), min(b, hi)
-        if a2 > prev and a2 - prev > best_w:
-            best, best_w = (prev + a2) / 2, a2 - prev
-        prev = max(prev, b2) if b2 >= lo else prev
-    return best
+        a2 = max(a, lo)
+        if a2 > prev + 1e-9:
+            out.append((-(a2 - prev), (prev + a2) / 2))
+        if b >= lo:
+            prev = max(prev, min(b, hi))
+    return [m for _, m in sorted(out)] or [(lo + hi) / 2]
+
+
+def _text_box(d, s):
+    """Estimated box (x0, z0, x1, z1) in mm of a text item (0.6 em per character)."""
+    x, z, txt, anchor, size, dx, dy = d[:7]
+    w = len(txt) * 0.6 * size / s
+    x0 = x + dx / s - (w if anchor == "end" else w / 2 if anchor == "middle" else 0)
+    return x0, z - (dy + 3) / s, x0 + w, z - (dy - size) / s
+
+
+def _free_spot(cv: _Canvas, s: float, levels: list[float], x: float, dx: float):
+    """The first (level, dx) for a link number at x (right of the shaft, else left) that overlaps
+    no text nor link number written so far; the first candidate when none is free."""
+    boxes = [_text_box(d, s) for kind, _, d in cv.items if kind == "text"]
+    for kind, _, d in cv.items:
+        if kind == "circle":
+            cx, cz, r, _fill, _stroke, ddx, ddy = d
+            boxes.append((cx + (ddx - r) / s, cz - (ddy + r) / s, cx + (ddx + r) / s, cz - (ddy - r) / s))
+    for z in levels:
+        for side in (dx, -dx):
+            c0, c1 = (x + (side - 8) / s, z - 8 / s), (x + (side + 8) / s, z + 8 / s)
+            if not any(c0[0] < b[2] and b[0] < c1[0] and c0[1] < b[3] and b[1] < c1[1] for b in boxes):
+                return z, side
+    return levels[0], dx
 
 
 def _emit(cv: _Canvas, s: float, L: _Layout, title: str | None, design: dict) -> str:
@@ -875,11 +895,8 @@ def _emit(cv: _Canvas, s: float, L: _Layout, title: str | None, design: dict) ->
     # text extents, estimated (0.6 em per character)
     for kind, _, d in cv.items:
         if kind == "text":
-            x, z, txt, anchor, size, dx, dy = d[:7]
-            w = len(txt) * 0.6 * size / s
-            x0 = x + dx / s - (w if anchor == "end" else w / 2 if anchor == "middle" else 0)
-            x_lo, x_hi = min(x_lo, x0), max(x_hi, x0 + w)
-            z_lo, z_hi = min(z_lo, z - (dy + 3) / s), max(z_hi, z - (dy - size) / s)
+            x0, z0, x1, z1 = _text_box(d, s)
+            x_lo, x_hi, z_lo, z_hi = min(x_lo, x0), max(x_hi, x1), min(z_lo, z0), max(z_hi, z1)
         elif kind == "circle":
             x, z, r, _, _, dx, dy = d
             x_lo, x_hi = min(x_lo, x + (dx - r) / s), max(x_hi, x + (dx + r) / s)
