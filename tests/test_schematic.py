@@ -216,3 +216,14 @@ def test_cli_draws_what_gears_prints(tmp_path):
             assert f"idler-{j}-{k}-1" in ids
     for v in range(1, 10):
         assert f"link-label-{v}" in ids
+
+
+def test_gear_figures_script_draws_a_saved_design(tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    r = subprocess.run([sys.executable, str(root / "scripts" / "gear_figures.py"), str(tmp_path), "--from", str(SAMPLE)],
+                       capture_output=True, text=True, cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"})
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "fig3-gears.svg").read_text() == draw_design_file(str(SAMPLE), 1)

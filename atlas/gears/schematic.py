@@ -298,7 +298,7 @@ def _place(L: _Layout):
         bevel_pairs = {frozenset(g["axes"]) for g in my_groups if g["kind"] == "bevel"}
         geo = L.geo_axes.get(c, {})
         dirn = None
-        placed, todo = [ref], [ref]
+        placed, todo, new = [ref], [ref], []
         while todo:  # the carrier's spur axes, breadth first from the axis it turns about
             p = todo.pop(0)
             for g in my_groups:
@@ -323,6 +323,9 @@ def _place(L: _Layout):
                 else:
                     coord[q] = coord[p] + L.centre_distance(g)
                 anchor[q] = anchor.get(p)
+                new.append(q)
+        if c not in L.grm.primary and new:
+            _mirror_if_clashing(coord, orient, new, ref)
         for q in labs:  # axes of c with no gear group to the others: parallel, length as given
             if q in orient or any(frozenset((q, r)) in bevel_pairs for r in labs):
                 continue
@@ -436,6 +439,21 @@ def _place(L: _Layout):
         if bv is not None and orient[lab] != orient[bv["p"]]:
             coord[lab] += bv["apex"]
     return orient, coord, anchor, layers, unset_lengths
+
+
+def _mirror_if_clashing(coord, orient, new, ref, near=2.0):
+    """Turn a side carrier's plane half a turn about its axis when its axes would fall on axes
+    already drawn (a planet carrier's arm beside the arm link it shares an axis with)."""
+    others = [coord[o] for o in coord if o not in new and o != ref and orient.get(o) == orient[ref]]
+
+    def clashes(xs):
+        return sum(1 for x in xs for o in others if abs(x - o) < near)
+
+    here = [coord[q] for q in new]
+    there = [2 * coord[ref] - x for x in here]
+    if clashes(there) < clashes(here):
+        for q, x in zip(new, there):
+            coord[q] = x
 
 
 def _spur_components(L: _Layout, groups: list[dict]):
@@ -607,7 +625,8 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
                     inset = 0.15 * b
                     cv.rect(*T(fr, pos - r, a0 + inset), *T(fr, pos + r, a0 + b - inset), gid=gid, fill="#ffffff",
                             stroke="#555555", width=1.1, dash="4 2", cls="gear idler")
-                    cv.line(*T(fr, pos, a0 - 1.5), *T(fr, pos, a0 + b + 1.5), stroke="#555555", width=1.0, dash="4 2")
+                    cv.line(*T(fr, pos, a0 + inset), *T(fr, pos, a0 + b - inset), stroke="#555555", width=1.0,
+                            dash="4 2")
                     lab = f"idler z={z} m={_f(m)}" if z else "idler"
                     xx, zz = T(fr, pos, a0)
                     cv.text(xx, zz, lab, gid=f"idler-label-{j}-{k}-{i + 1}", anchor="middle", size=8.5, dy=11,
@@ -647,6 +666,7 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
             ly["pin_end"] = (x2, z2)
 
     # --- shafts: each link's extent along each axis it turns about or carries a gear on
+    attach_at = {}
     for c in L.order:
         if c == L.base:
             continue
@@ -659,7 +679,15 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
             e[0] = min(e[0], 0.0)
         elif (par, p) in shaft_ext:
             pe = shaft_ext[(par, p)]
-            e[0] = min(e[0], pe[1]) if pe[1] <= e[0] else min(e[0], pe[0])
+            # the link turns on its parent where the parent's element on this axis is nearest
+            if pe[1] <= e[0]:
+                attach = pe[1]
+            elif pe[0] >= e[1]:
+                attach = pe[0]
+            else:
+                attach = max(pe[0], e[0])
+            e[0], e[1] = min(e[0], attach), max(e[1], attach)
+            attach_at[c] = attach
         if orient.get(p) == "V" and par == L.base and c in L.grm.inputs:
             e[0] = min(e[0], 0.0)
     # ground stubs for gears fixed to the base
@@ -726,7 +754,11 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
             continue
         lab = L.pivot[c]
         e = shaft_ext[(c, lab)]
-        pos = round(e[0] if not (L.parent[c] == L.base and c in L.grm.inputs) else 1.5 * 4 / s, 6)
+        if L.parent[c] == L.base and c in L.grm.inputs:
+            pos = 6 / s  # in the frame
+        else:
+            pos = attach_at.get(c, e[0])
+        pos = round(pos, 6)
         key = (lab, pos)
         spots[key] = max(spots.get(key, (-1, c)), (rank[(c, lab)], c))
     for (lab, pos), (r, c) in sorted(spots.items(), key=lambda t: (t[0][0], t[0][1])):
@@ -764,7 +796,7 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
         zc = -band - 3 / s
         for i, c in enumerate(on):
             h = 22 / s
-            w = 34 / s
+            w = 56 / s  # wide enough for the letter beside four nested sleeves
             top, bot = zc, zc - h
             x0 = coord[lab]
             cv.rect(x0 - w / 2, bot, x0 + w / 2, top, gid=f"actuator-{c}", fill="#f4f4f4", stroke="black", width=1.2,
@@ -858,7 +890,7 @@ def _gaps(layers, lo, hi) -> list[float]:
     occupied = sorted((ly["lo"], ly["hi"] + (ly.get("web") or 0)) for ly in layers if ly["frame"] == "V")
     out, prev = [], lo
     for a, b in occupied + [(hi, hi)]:
-        a2 = max(a, lo)
+        a2 = min(max(a, lo), hi)
         if a2 > prev + 1e-9:
             out.append((-(a2 - prev), (prev + a2) / 2))
         if b >= lo:
