@@ -47,6 +47,7 @@ FACE_WIDTH_MODULES = 6  # spur face width drawn, in modules (b/m is commonly 6..
 LEVEL_GAP = 4.0  # mm between levels
 SLEEVE_STEP_PX = 3.0  # radial step between nested coaxial sleeves, in pixels (a symbol, not to scale)
 DEFAULT_LINK_MM = 25.0  # a link length no gear group fixes (drawn, labelled as not set)
+TOOL_MM = 15.0  # the end-effector's stub, a symbol
 TARGET_WIDTH_PX = 760.0
 FONT = "DejaVu Sans, Verdana, sans-serif"
 
@@ -367,10 +368,7 @@ def _place(L: _Layout):
             ring_here |= has_ring
         same = [q for q in labs if q in orient and orient[q] == orient[ref]]
         if c != L.base and (len(same) > 1 or c == L.grm.end_effector):
-            ends = [coord[q] for q in same]
-            hi_d = max(ends) if len(same) > 1 else coord[ref] + DEFAULT_LINK_MM * 0.6
-            bar = {"kind": "bar", "carrier": c, "frame": frame_of(ref), "d": (min(ends), hi_d), "axes": same,
-                   "tool": len(same) == 1}
+            bar = {"kind": "bar", "carrier": c, "frame": frame_of(ref), "axes": same, "tool": len(same) == 1}
             bars.append(bar)
     # a link carrying a ring has its bar on the ring's web (the web is its arm)
     ring_links = {x.link for item in rings for x in item["gears"] if x.kind == "ring"}
@@ -387,22 +385,32 @@ def _place(L: _Layout):
         cursor[f] = lo + h + LEVEL_GAP
         return lo
 
+    for bv in bevels:  # a horizontal axis's own levels start beyond the bevel gears on it
+        reach = max([x.R * math.cos(math.radians(x.cone)) for x in bv["on_q"]] + [0.0])
+        cursor.setdefault(("H", bv["q"]), reach + 2 * LEVEL_GAP)
     for b in bars:
         b["lo"] = b["hi"] = take(b["frame"], 1.0)
         layers.append(b)
         below.setdefault(b["carrier"], b["lo"])
     for bv in bevels:
-        # a side gear whose link already reaches below sits below the apex, its partner above
-        sides = []
-        for x in bv["on_p"]:
-            if x.cone_dir is None:
-                x.cone_dir = -1 if x.link in below and -1 not in sides else 1
-                if x.cone_dir in sides:
-                    x.cone_dir = -x.cone_dir
-            sides.append(x.cone_dir)
-        for x in bv["on_q"]:
-            if x.cone_dir is None:
-                x.cone_dir = 1
+        # a side gear whose link already reaches below sits below the apex, its partner (meshing a
+        # shared gear from the other side) above; a pair sharing no gear with the first meshes in
+        # the opposite quadrant (the set turned half a turn about the apex keeps every sign)
+        first = None
+        for ci, comp in enumerate(_bevel_components(bv)):
+            sides = []
+            flip = -1 if ci % 2 else 1
+            for x in (g for g in comp if g.axis == bv["p"]):
+                if x.cone_dir is None:
+                    if first is None:
+                        first = -1 if x.link in below else 1
+                    x.cone_dir = flip * first
+                    if x.cone_dir in sides:
+                        x.cone_dir = -x.cone_dir
+                sides.append(x.cone_dir)
+            for x in (g for g in comp if g.axis == bv["q"]):
+                if x.cone_dir is None:
+                    x.cone_dir = flip
         rel = [0.0]
         for x in bv["on_p"]:
             rel += [x.cone_dir * x.R * math.cos(math.radians(x.cone)),
@@ -437,8 +445,27 @@ def _place(L: _Layout):
     for lab, r in root.items():  # horizontal axes: at the apex of the bevel set that made them
         bv = next((x for x in bevels if x["q"] == r), None)
         if bv is not None and orient[lab] != orient[bv["p"]]:
-            coord[lab] += bv["apex"]
+            f = bv["frame"]
+            coord[lab] += bv["apex"] + (0.0 if f == "V" else anchor.get(f[1]) or 0.0)
     return orient, coord, anchor, layers, unset_lengths
+
+
+def _bevel_components(bv) -> list[list]:
+    """The gears of a bevel set joined by pairs (a shared gear joins its partners), in pair order."""
+    comps: list[list] = []
+    for p in bv["group"].get("pair_list", []):
+        mine = [x for x in bv["on_p"] + bv["on_q"] if tuple(p["pair"]) in x.pairs]
+        hit = [c for c in comps if any(x in c for x in mine)]
+        if hit:
+            target = hit[0]
+            for other in hit[1:]:
+                target.extend(x for x in other if x not in target)
+                comps.remove(other)
+        else:
+            target = []
+            comps.append(target)
+        target.extend(x for x in mine if x not in target)
+    return comps
 
 
 def _mirror_if_clashing(coord, orient, new, ref, near=2.0):
@@ -556,7 +583,8 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
         if ly["kind"] == "bar":
             c = ly["carrier"]
             a = lvl(fr, ly["lo"])
-            d1, d2 = ly["d"]
+            ends = [coord[q] for q in ly["axes"]]  # now that horizontal axes sit at their apexes
+            d1, d2 = (min(ends), max(ends)) if not ly["tool"] else (ends[0], ends[0] + TOOL_MM)
             (x1, z1), (x2, z2) = T(fr, d1, a), T(fr, d2, a)
             cv.line(x1, z1, x2, z2, gid=f"bar-{c}", stroke=colour[c], width=5.0, cls="bar")
             for q in ly["axes"]:
@@ -589,9 +617,13 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
                     cv.rect(*T(fr, dcen - r, a0), *T(fr, dcen + r, a0 + b), gid=gid, fill=col + "40", stroke=col,
                             width=1.4, cls="gear spur")
                     extend(x.link, x.axis, a0, a0 + b)
-                    right = dcen >= max(coord[y.axis] for y in ly["gears"]) - 1e-9
-                    xx, zz = T(fr, dcen + r if right else dcen - r, a0 + b / 2)
-                    gear_labels.append((x, (xx, zz), "start" if right else "end", 4 if right else -4, 0.5))
+                    if fr == "V":
+                        right = dcen >= max(coord[y.axis] for y in ly["gears"]) - 1e-9
+                        xx, zz = T(fr, dcen + r if right else dcen - r, a0 + b / 2)
+                        gear_labels.append((x, (xx, zz), "start" if right else "end", 4 if right else -4, 0.5))
+                    else:  # a horizontal axis: the label right of the gear plane, level with the axis
+                        xx, zz = T(fr, dcen, a0 + b)
+                        gear_labels.append((x, (xx, zz), "start", 4, 0.5))
             for p in ly["pairs"]:
                 n = p.get("idlers", 0)
                 if not n:
@@ -849,6 +881,8 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
             cv.text(xx, zz, txt, gid=f"gear-label-{x.index}", anchor=anc, size=9, dx=ddx, dy=ddy + 3,
                     cls="gear-label")
 
+    _separate_labels(cv, s)
+
     # --- link numbers (circled)
     placed_links = set()
     for ly in layers:
@@ -904,6 +938,25 @@ def _text_box(d, s):
     w = len(txt) * 0.6 * size / s
     x0 = x + dx / s - (w if anchor == "end" else w / 2 if anchor == "middle" else 0)
     return x0, z - (dy + 3) / s, x0 + w, z - (dy - size) / s
+
+
+def _separate_labels(cv: _Canvas, s: float) -> None:
+    """Move each gear label that overlaps an earlier text up or down by whole lines until free."""
+    done = []
+    for i, (kind, gid, d) in enumerate(cv.items):
+        if kind != "text":
+            continue
+        if d[-1] == "gear-label":
+            for shift in (0, -12, 12, -24, 24, -36, 36):
+                dd = d[:6] + (d[6] + shift,) + d[7:]
+                box = _text_box(dd, s)
+                if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in done):
+                    break
+            else:
+                dd = d
+            cv.items[i] = (kind, gid, dd)
+            d = dd
+        done.append(_text_box(d, s))
 
 
 def _free_spot(cv: _Canvas, s: float, levels: list[float], x: float, dx: float):
