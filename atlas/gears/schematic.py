@@ -1,36 +1,48 @@
 """The functional representation of a gear-train design (Chen & Huang 2001, Fig. 3d): one SVG in
 the conventional symbols of kinematic schematics, drawn to scale in millimetres.
 
-Projection (side view of the arm in a reference pose):
+:func:`schematic_svg` draws one design (the JSON of `grm-atlas gears --format json`: its ``train``,
+one element of ``designs`` and its ``options``); :func:`draw_design_file` draws design N of a saved
+JSON (a path or the parsed dict), taking the GRM from its ``grm`` key or an example ``target``.
 
-- The base joint's axis is **vertical**; the base (frame) is the hatched band at the bottom, the
-  actuators hang below it as boxes ``M`` (coaxial actuators stacked, inner shafts passing through
-  the outer ones, as hollow-shaft motors are).
-- An axis parallel to it (a spur group's two axes, the joint axes of a planar arm) is vertical too;
-  an axis meeting it in a bevel group is horizontal, in the drawing plane. Two axes of one link with
-  no gear group between them are taken parallel (a planar arm).
-- In each link's plane the axes lie on the drawing's x axis: every centre distance, link length and
-  diameter is true to the scale bar. Each carrier's plane is turned so that its first child axis
-  lies to the right of the axis it turns about (an orthographic side view of that plane: with
-  ``design["geometry"]`` the axes, idlers and planets are projected onto that direction; without
-  it the axes are in a straight line at the groups' centre distances and idlers evenly between
-  the two gears they join).
-- Axial positions (heights along the vertical axes) are schematic, not designed: each arm link's
-  bar, each gear plane (the pairs of one carrier joined by shared gears) and each bevel set has a
-  level of its own, in the order of the links from the base; ring gears come last, their web on
-  top and open towards the pinion's shaft. The drawing does not check axial interference.
+Projection (a side view of the arm in a reference pose):
+
+- The base joint's axis is **vertical**. The base (frame) is the hatched band at the bottom; the
+  actuators hang below it as boxes ``M`` (coaxial actuators stacked, the inner shafts passing
+  through the outer ones, as hollow-shaft motors do).
+- An axis parallel to it (a spur group's two axes, the joint axes of a planar arm) is vertical
+  too; an axis meeting it in a bevel group is horizontal, in the drawing plane, through the apex.
+  Two axes of one link with no gear group between them are taken parallel (a planar arm), at the
+  ``options["lengths"]`` distance if one is given, else 25 mm marked "length not set".
+- Each carrier's plane is viewed edge-on along the line from the axis it turns about to its first
+  child axis, which is drawn to the right (a side carrier is turned half a turn when its axes would
+  fall on axes already drawn). Distances along that line are true to the scale bar: every link
+  length, centre distance and diameter. With ``design["geometry"]`` the axes, idlers and planets
+  are projected from its positions; without it a carrier's axes lie on that line at the groups'
+  centre distances, an axis meshing two placed axes where the two distances meet (a triangle),
+  one idler of known teeth where it meets both gears, other idlers evenly between. Gears on axes
+  off the line of view, and idlers, are dashed.
+- Axial positions (heights along the vertical axes) are schematic, not designed. Levels from the
+  frame up: the arm links' bars (in the order of the links from the base), the bevel sets, the gear
+  planes, the rings (web on top, open towards the pinion's shaft; a link carrying a ring has its
+  bar on the web), the end-effector. A gear plane holds the pairs of one carrier joined by a shared
+  gear (a planet with its sun and ring) unless two gears would share an axis in it. In a bevel set
+  a side gear whose link already reaches down to the frame sits below the apex and the partner of
+  a shared gear above it; a pair sharing no gear with the first meshes in the opposite quadrant
+  (the set turned half a turn about the apex, which keeps every sign). The drawing does not check
+  axial interference.
 
 Symbols: a link turning about an axis is a line along it (coaxial links as nested sleeves, the
-innermost reaching farthest), bearings are small squares where a link turns on another, arm links
-are heavy bars between their joint axes, spur gears are rectangles as wide as the pitch diameter
-(face width 6 modules), rings are open brackets (rim at the pitch diameter, web across), bevel gears
-are trapezoids whose slanted sides are the pitch cone (at its cone angle, from the common apex),
-idlers are dashed (they lie out of the plane of the two gears they join), planets are drawn once
-with ``x N``. Every gear is labelled with its link number, teeth and module; every link with its
-number in the GRM's numbering (circled); colours are per link.
+innermost reaching farthest); bearings are small squares where a link turns on another; arm links
+are heavy bars between their joint axes; spur gears are rectangles as wide as the pitch diameter
+(face width 6 modules); rings are open brackets (rim outside the pitch diameter, web across);
+bevel gears are trapezoids whose slanted sides lie on the pitch cone, at its cone angle from the
+common apex; planets are drawn once, labelled ``xN``. Every gear is labelled with its link number,
+teeth and module (and cone angle), every link with its number in the GRM's numbering (circled),
+colours are per link.
 
-The SVG is self-contained (no fonts, links or scripts), written by hand with fixed float
-formatting, so the same design gives the same bytes.
+The SVG is self-contained (no fonts, links or scripts) and written by hand with fixed float
+formatting: the same design gives the same bytes.
 """
 from __future__ import annotations
 
@@ -206,6 +218,8 @@ class _Layout:
         self.geo_axes = {}
         for a in self.geometry.get("axes", []):
             self.geo_axes.setdefault(a["carrier"], {})[a["axis"]] = tuple(float(v) for v in a["position_mm"])
+        self.view = {}  # carrier -> (axis at the origin, its layout position, unit +x in the layout, mirror)
+        self.depth = {}  # (carrier, axis) -> distance out of the drawing plane in that carrier's plane
         self.planets = int(design.get("planets") or (self.geometry.get("planets") or {}).get("count") or 1)
         self.planet_links = {p["link"] for p in train.get("planet_links", [])}
         planets_geo = self.geometry.get("planets") or {}
@@ -300,6 +314,7 @@ def _place(L: _Layout):
         geo = L.geo_axes.get(c, {})
         dirn = None
         placed, todo, new = [ref], [ref], []
+        plane = {ref: (0.0, 0.0)}  # the carrier's plane: ref at the origin, its first child on +x
         while todo:  # the carrier's spur axes, breadth first from the axis it turns about
             p = todo.pop(0)
             for g in my_groups:
@@ -320,13 +335,17 @@ def _place(L: _Layout):
                         dx, dy = geo[q][0] - geo[ref][0], geo[q][1] - geo[ref][1]
                         n = math.hypot(dx, dy) or 1.0
                         dirn = (dx / n, dy / n)
-                    coord[q] = coord[ref] + (geo[q][0] - geo[ref][0]) * dirn[0] + (geo[q][1] - geo[ref][1]) * dirn[1]
+                    rx, ry = geo[q][0] - geo[ref][0], geo[q][1] - geo[ref][1]
+                    plane[q] = (rx * dirn[0] + ry * dirn[1], -rx * dirn[1] + ry * dirn[0])
                 else:
-                    coord[q] = coord[p] + L.centre_distance(g)
+                    plane[q] = _closing_position(L, my_groups, g, p, q, plane)
+                coord[q] = coord[ref] + plane[q][0]
+                L.depth[(c, q)] = plane[q][1]
                 anchor[q] = anchor.get(p)
                 new.append(q)
-        if c not in L.grm.primary and new:
-            _mirror_if_clashing(coord, orient, new, ref)
+        sign = -1 if c not in L.grm.primary and new and _mirror_if_clashing(coord, orient, new, ref) else 1
+        if dirn is not None:
+            L.view[c] = (ref, geo[ref], dirn, sign)
         for q in labs:  # axes of c with no gear group to the others: parallel, length as given
             if q in orient or any(frozenset((q, r)) in bevel_pairs for r in labs):
                 continue
@@ -450,6 +469,36 @@ def _place(L: _Layout):
     return orient, coord, anchor, layers, unset_lengths
 
 
+def _closing_position(L: _Layout, groups: list[dict], g: dict, p: str, q: str, plane: dict):
+    """Where axis q lies in its carrier's plane, with no layout given: at its centre distance from
+    p, and, when it meshes another placed axis too, where the two distances meet (a triangle;
+    the positive side); else on the line through p."""
+    cd = L.centre_distance(g)
+    px, py = plane[p]
+    for g2 in groups:
+        if g2 is g or g2["kind"] == "bevel" or q not in g2["axes"]:
+            continue
+        o = g2["axes"][1] if g2["axes"][0] == q else g2["axes"][0]
+        if o == p or o not in plane:
+            continue
+        hit = _circles(plane[p], cd, plane[o], L.centre_distance(g2))
+        if hit is not None:
+            return hit
+    return (px + cd, py)
+
+
+def _circles(c1, r1, c2, r2):
+    """An intersection of two circles (the one left of c1 -> c2), or None."""
+    dx, dy = c2[0] - c1[0], c2[1] - c1[1]
+    d = math.hypot(dx, dy)
+    if d == 0 or d > r1 + r2 or d < abs(r1 - r2):
+        return None
+    a = (r1 * r1 - r2 * r2 + d * d) / (2 * d)
+    h = math.sqrt(max(r1 * r1 - a * a, 0.0))
+    mx, my = c1[0] + a * dx / d, c1[1] + a * dy / d
+    return (mx - h * dy / d, my + h * dx / d)
+
+
 def _bevel_components(bv) -> list[list]:
     """The gears of a bevel set joined by pairs (a shared gear joins its partners), in pair order."""
     comps: list[list] = []
@@ -468,7 +517,7 @@ def _bevel_components(bv) -> list[list]:
     return comps
 
 
-def _mirror_if_clashing(coord, orient, new, ref, near=2.0):
+def _mirror_if_clashing(coord, orient, new, ref, near=2.0) -> bool:
     """Turn a side carrier's plane half a turn about its axis when its axes would fall on axes
     already drawn (a planet carrier's arm beside the arm link it shares an axis with)."""
     others = [coord[o] for o in coord if o not in new and o != ref and orient.get(o) == orient[ref]]
@@ -481,34 +530,33 @@ def _mirror_if_clashing(coord, orient, new, ref, near=2.0):
     if clashes(there) < clashes(here):
         for q, x in zip(new, there):
             coord[q] = x
+        return True
+    return False
 
 
 def _spur_components(L: _Layout, groups: list[dict]):
-    """The spur pairs of one carrier joined by shared gears: each component is one gear plane."""
+    """The gear planes of one carrier's spur pairs: pairs joined by a shared gear share a plane
+    (a planet meshing its sun and ring), unless that would put two gears on one axis in it; then
+    the shared gear is a long one that meshes its partners in two planes."""
     pairs = [p for g in groups if g["kind"] != "bevel" for p in g.get("pair_list", [])]
     gears = [x for x in L.gears if x.kind != "bevel" and any(tuple(p["pair"]) in x.pairs for p in pairs)]
-    comp_of = {}
-    comps = []
+    planes: list[tuple[list, list]] = []
     for p in pairs:
         mine = [x for x in gears if tuple(p["pair"]) in x.pairs]
-        hit = sorted({comp_of[x.index] for x in mine if x.index in comp_of})
-        if hit:
-            ci = hit[0]
-            for other in hit[1:]:
-                comps[ci][0].extend(g for g in comps[other][0] if g not in comps[ci][0])
-                comps[ci][1].extend(comps[other][1])
-                for g in comps[other][0]:
-                    comp_of[g.index] = ci
-                comps[other] = ([], [])
-        else:
-            ci = len(comps)
-            comps.append(([], []))
-        for x in mine:
-            if x not in comps[ci][0]:
-                comps[ci][0].append(x)
-            comp_of[x.index] = ci
-        comps[ci][1].append(p)
-    return [c for c in comps if c[1]]
+        home = None
+        for gs, ps in planes:
+            if not any(x in gs for x in mine):
+                continue
+            taken = {x.axis for x in gs if x not in mine}
+            if not any(x.axis in taken for x in mine if x not in gs):
+                home = (gs, ps)
+                break
+        if home is None:
+            home = ([], [])
+            planes.append(home)
+        home[0].extend(x for x in mine if x not in home[0])
+        home[1].append(p)
+    return planes
 
 
 # --------------------------------------------------------------------------- drawing
@@ -614,8 +662,9 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
                     extend(x.link, x.axis, a0 + b + w)
                     gear_labels.append((x, T(fr, dcen + r + rim, a0 + b + w), "start", 4, -2))
                 else:
+                    behind = abs(L.depth.get((ly["carrier"], x.axis), 0.0)) > 0.5  # off the line of the view
                     cv.rect(*T(fr, dcen - r, a0), *T(fr, dcen + r, a0 + b), gid=gid, fill=col + "40", stroke=col,
-                            width=1.4, cls="gear spur")
+                            width=1.4, cls="gear spur", dash="5 3" if behind else None)
                     extend(x.link, x.axis, a0, a0 + b)
                     if fr == "V":
                         right = dcen >= max(coord[y.axis] for y in ly["gears"]) - 1e-9
@@ -644,12 +693,18 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
                             dd = float(g_["pitch_diameter_mm"])
                         pl = [q for q in g_.get("placements", []) if q.get("carrier") == ly["carrier"]]
                         ax = L.geo_axes.get(ly["carrier"], {})
-                        if pl and gj.axis in ax and gk.axis in ax:
-                            (x0, y0), (x1_, y1_) = ax[gj.axis], ax[gk.axis]
-                            n_ = math.hypot(x1_ - x0, y1_ - y0) or 1.0
-                            cx, cy = pl[0]["centre_mm"]
-                            t = ((cx - x0) * (x1_ - x0) + (cy - y0) * (y1_ - y0)) / n_
-                            pos = coord[gj.axis] + t * (1 if coord[gk.axis] >= coord[gj.axis] else -1)
+                        view = L.view.get(ly["carrier"])
+                        if pl and view is not None:  # projected onto the carrier's line of view
+                            ref, (ox, oy), (ux, uy), sign = view
+                            cx, cy = (float(v) for v in pl[0]["centre_mm"])
+                            pos = coord[ref] + sign * ((cx - ox) * ux + (cy - oy) * uy)
+                    if pos is None and n == 1 and z:
+                        # one idler of known size: where it meets both gears in the carrier's plane
+                        cj = (coord[gj.axis], L.depth.get((ly["carrier"], gj.axis), 0.0))
+                        ck = (coord[gk.axis], L.depth.get((ly["carrier"], gk.axis), 0.0))
+                        rk = gk.d / 2 - dd / 2 if gk.kind == "ring" else gk.d / 2 + dd / 2
+                        hit = _circles(cj, gj.d / 2 + dd / 2, ck, rk)
+                        pos = hit[0] if hit is not None else None
                     if pos is None:
                         pos = coord[gj.axis] + (i + 1) / (n + 1) * (coord[gk.axis] - coord[gj.axis])
                     r = dd / 2
@@ -1049,7 +1104,7 @@ def _emit(cv: _Canvas, s: float, L: _Layout, title: str | None, design: dict) ->
                f'<line x1="{_f(xb + mm * s)}" y1="{_f(yb - 4)}" x2="{_f(xb + mm * s)}" y2="{_f(yb + 4)}" stroke="black" '
                f'stroke-width="1"/><text x="{_f(xb + mm * s + 6)}" y="{_f(yb + 4)}" font-size="10">{mm} mm</text></g>')
     out.append(f'<text id="legend" x="{_f(W - margin)}" y="{_f(yb + 4)}" text-anchor="end" font-size="8.5" '
-               f'fill="#555555">side view; axial spacing schematic; dashed: idlers out of the plane</text>')
+               f'fill="#555555">side view; axial spacing schematic; dashed: idlers and gears off the line of view</text>')
     out.append("</svg>")
     return "\n".join(out) + "\n"
 
