@@ -227,3 +227,73 @@ def test_gear_figures_script_draws_a_saved_design(tmp_path):
                        capture_output=True, text=True, cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "fig3-gears.svg").read_text() == draw_design_file(str(SAMPLE), 1)
+
+
+def test_idler_at_its_layout_position(saved):
+    d = saved["designs"][0]
+    p = d["pairs"][1]
+    p.update(kind="external", idlers=1, idler_teeth=[20], ratio="-3")
+    p.pop("ring")
+    d["gears"][3]["kind"] = "spur"
+    d["geometry"] = {"axes": [{"carrier": 2, "axis": "a", "position_mm": [0.0, 0.0]},
+                              {"carrier": 2, "axis": "b", "position_mm": [40.0, 0.0]}],
+                     "gears": [{"gear": None, "role": "idler", "link": None, "pair": [9, 3], "kind": "spur",
+                                "teeth": 20, "module": "1.25", "axis": None, "pitch_diameter_mm": 25.0,
+                                "placements": [{"carrier": 2, "centre_mm": [12.3, 20.1]}]}]}
+    _, ids = parse(draw_design_file(saved, 1))
+    k = px_per_mm(ids)
+    xs = [x for x, _ in points(ids["idler-9-3-1"])]
+    assert abs(((max(xs) + min(xs)) / 2 - float(ids["bar-2"].get("x1"))) / k - 12.3) < 0.01
+
+
+# a 2-DOF atlas GRM whose base carries three axes meshed pairwise (a triangle), in the JSON that
+# `gears --format json` printed before designs carried gears and modules
+TRIANGLE = {
+    "target": "721534495bb9e660402e9b05",
+    "grm": {"primary": [0, 1, 2], "inputs": [1, 3],
+            "turning_pairs": [[0, 1, "a"], [0, 3, "a"], [0, 4, "c"], [0, 5, "d"], [0, 6, "a"], [1, 2, "b"]],
+            "gear_pairs": [[3, 4], [4, 5], [5, 6], [6, 2]]},
+    "groups": [{"carrier": 0, "axes": ["a", "c"], "pairs": [[3, 4]]}, {"carrier": 0, "axes": ["c", "d"], "pairs": [[4, 5]]},
+               {"carrier": 0, "axes": ["a", "d"], "pairs": [[5, 6]]}, {"carrier": 1, "axes": ["a", "b"], "pairs": [[6, 2]]}],
+    "designs": [{"rank": 1, "pairs": [
+        {"pair": [3, 4], "teeth": [17, 17], "kind": "external", "idlers": 0, "carrier": 0, "axes": ["a", "c"], "ratio": "-1"},
+        {"pair": [4, 5], "teeth": [17, 17], "kind": "external", "idlers": 0, "carrier": 0, "axes": ["c", "d"], "ratio": "-1"},
+        {"pair": [5, 6], "teeth": [17, 17], "kind": "external", "idlers": 0, "carrier": 0, "axes": ["d", "a"], "ratio": "-1"},
+        {"pair": [6, 2], "teeth": [17, 17], "kind": "external", "idlers": 0, "carrier": 1, "axes": ["a", "b"], "ratio": "-1"}],
+        "shared": [{"link": 4, "teeth": 17, "pairs": [[3, 4], [4, 5]]}, {"link": 5, "teeth": 17, "pairs": [[4, 5], [5, 6]]},
+                   {"link": 6, "teeth": 17, "pairs": [[5, 6], [6, 2]]}],
+        "structure_matrix": [["1", "-1"], ["0", "1"]], "idlers": 0, "distinct_gears": 5}]}
+
+
+def test_triangle_of_axes_closed_and_coaxial_gears_in_separate_planes():
+    root, ids = parse(draw_design_file(TRIANGLE, 1))
+    k = px_per_mm(ids)
+    gears = {}
+    for el in root.iter(NS + "polygon"):
+        if (el.get("class") or "").startswith("gear"):
+            label = "".join(ids[f"gear-label-{el.get('id')[5:]}"].itertext())
+            gears.setdefault(int(label.split(":")[0]), []).append(el)
+    assert sorted(gears) == [2, 3, 4, 5, 6] and len(gears[5]) == 2 and len(gears[6]) == 2  # long shared gears
+    x_a = float(ids["bar-1"].get("x1"))
+
+    def centre(el):
+        xs = [x for x, _ in points(el)]
+        return ((max(xs) + min(xs)) / 2 - x_a) / k
+
+    # c at 17 mm on the line of view, d where 17 mm from a and from c meet: 8.5 mm along, off the line
+    assert abs(centre(gears[4][0]) - 17.0) < 0.01
+    for el in gears[5]:
+        assert abs(centre(el) - 8.5) < 0.01 and el.get("stroke-dasharray")
+    assert not gears[4][0].get("stroke-dasharray")
+    # 3 and 6 both turn about a: never in one gear plane
+    ys3 = [y for _, y in points(gears[3][0])]
+    for el in gears[6]:
+        ys6 = [y for _, y in points(el)]
+        assert max(ys6) <= min(ys3) or max(ys3) <= min(ys6)
+
+
+def test_ids_are_unique():
+    for obj in (json.loads(SAMPLE.read_text()), TRIANGLE):
+        root = ET.fromstring(draw_design_file(obj, 1))
+        found = [e.get("id") for e in root.iter() if e.get("id")]
+        assert len(found) == len(set(found))

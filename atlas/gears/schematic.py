@@ -567,22 +567,31 @@ class _Canvas:
 
     def __init__(self):
         self.items = []  # (kind, id, data)
+        self.used: dict[str, int] = {}
+
+    def _id(self, gid):
+        """Unique ids: a gear drawn in two planes (a long shared gear) gets gear-N, then gear-N-2."""
+        if gid is None:
+            return None
+        n = self.used.get(gid, 0) + 1
+        self.used[gid] = n
+        return gid if n == 1 else f"{gid}-{n}"
 
     def line(self, x1, z1, x2, z2, gid=None, stroke="black", width=1.2, dash=None, cls=None):
-        self.items.append(("line", gid, (x1, z1, x2, z2, stroke, width, dash, cls)))
+        self.items.append(("line", self._id(gid), (x1, z1, x2, z2, stroke, width, dash, cls)))
 
     def poly(self, pts, gid=None, fill="none", stroke="black", width=1.0, dash=None, cls=None):
-        self.items.append(("poly", gid, (tuple(pts), fill, stroke, width, dash, cls)))
+        self.items.append(("poly", self._id(gid), (tuple(pts), fill, stroke, width, dash, cls)))
 
     def rect(self, x1, z1, x2, z2, **kw):
         self.poly([(x1, z1), (x2, z1), (x2, z2), (x1, z2)], **kw)
 
     def text(self, x, z, s, gid=None, anchor="start", size=10.0, dx=0.0, dy=0.0, weight=None, fill="black",
              cls=None):
-        self.items.append(("text", gid, (x, z, s, anchor, size, dx, dy, weight, fill, cls)))
+        self.items.append(("text", self._id(gid), (x, z, s, anchor, size, dx, dy, weight, fill, cls)))
 
     def circle_px(self, x, z, r_px, gid=None, fill="white", stroke="black", dx=0.0, dy=0.0):
-        self.items.append(("circle", gid, (x, z, r_px, fill, stroke, dx, dy)))
+        self.items.append(("circle", self._id(gid), (x, z, r_px, fill, stroke, dx, dy)))
 
     def extent(self):
         xs, zs = [], []
