@@ -131,7 +131,6 @@ def _gears_of(design: dict) -> list[_Gear]:
 def _bevel_cones(gears: list[_Gear], pairs: list[dict], geo: dict) -> None:
     """Cone angles (90-degree shaft angle: tan gamma = N / N_partner), outer cone distances and
     face widths, from the geometry where given."""
-    by_index = {g.index: g for g in gears}
     for g in gears:
         gg = geo.get(g.index)
         if gg is not None:
@@ -164,7 +163,6 @@ def _bevel_cones(gears: list[_Gear], pairs: list[dict], geo: dict) -> None:
                 g.F = g.R / 3
         if g.kind == "ring" and g.rim is None:
             g.rim = 3 * g.m
-    del by_index
 
 
 # --------------------------------------------------------------------------- layout
@@ -701,7 +699,6 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
                         if g_.get("pitch_diameter_mm") is not None:
                             dd = float(g_["pitch_diameter_mm"])
                         pl = [q for q in g_.get("placements", []) if q.get("carrier") == ly["carrier"]]
-                        ax = L.geo_axes.get(ly["carrier"], {})
                         view = L.view.get(ly["carrier"])
                         if pl and view is not None:  # projected onto the carrier's line of view
                             ref, (ox, oy), (ux, uy), sign = view
@@ -731,20 +728,16 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
             apex = lvl(fr, ly["apex"])
             dp = coord[ly["p"]]
             for x in ly["on_p"]:
-                g = math.radians(x.cone)
-                s = x.cone_dir
-                ro, ri = x.R * math.sin(g), (x.R - x.F) * math.sin(g)
-                ao, ai = apex + s * x.R * math.cos(g), apex + s * (x.R - x.F) * math.cos(g)
+                ro, ri, to, ti = _frustum(x)
+                ao, ai = apex + to, apex + ti
                 col = colour[x.link]
                 cv.poly([T(fr, dp - ro, ao), T(fr, dp + ro, ao), T(fr, dp + ri, ai), T(fr, dp - ri, ai)],
                         gid=f"gear-{x.index}", fill=col + "40", stroke=col, width=1.4, cls="gear bevel")
                 extend(x.link, x.axis, ao, ai)
-                gear_labels.append((x, T(fr, dp - ro, ao), "end", -4, 4 if s < 0 else -2))
+                gear_labels.append((x, T(fr, dp - ro, ao), "end", -4, 4 if x.cone_dir < 0 else -2))
             for x in ly["on_q"]:
-                g = math.radians(x.cone)
-                s = x.cone_dir
-                ro, ri = x.R * math.sin(g), (x.R - x.F) * math.sin(g)
-                do, di = dp + s * x.R * math.cos(g), dp + s * (x.R - x.F) * math.cos(g)
+                ro, ri, to, ti = _frustum(x)
+                do, di = dp + to, dp + ti
                 col = colour[x.link]
                 # the q axis runs across the frame: its points are (along q, across) = (level, d) swapped
                 P = (lambda u, v: T(fr, u, apex + v))
@@ -795,25 +788,16 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
         items.sort(key=lambda t: (-t[1][1], t[1][0], t[0]))
         for r, (c, e) in enumerate(items):
             rank[(c, lab)] = r
-    px = {"s": None}
     shaft_draw = []
     for lab, items in sorted(by_axis.items()):
         for c, e in items:
             shaft_draw.append((c, lab, e, rank[(c, lab)]))
 
     # --- scale (px per mm) from the geometric extent so far
-    xs, zs = [0.0], [0.0]
-    for kind, _, d in cv.items:
-        if kind == "line":
-            xs += [d[0], d[2]]
-            zs += [d[1], d[3]]
-        elif kind == "poly":
-            xs += [q[0] for q in d[0]]
-            zs += [q[1] for q in d[0]]
-    width_mm = max(max(xs) - min(xs), 20.0)
+    x_lo, x_hi, _, _ = cv.extent()
+    width_mm = max(max(x_hi, 0.0) - min(x_lo, 0.0), 20.0)
     s = max(1.5, min(8.0, TARGET_WIDTH_PX / width_mm))
     s = math.floor(s * 4) / 4  # a round scale
-    px["s"] = s
     step = SLEEVE_STEP_PX / s
 
     def sleeve_dx(c, lab):
@@ -878,12 +862,10 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
     g_hi = max(g_hi, min(max(xs_all), max(gx) + 30))
     band = 10 / s
     cv.line(g_lo, 0, g_hi, 0, gid=f"frame-{L.base}", stroke="black", width=2.0, cls="frame")
-    k = 0
     xh = g_lo
     while xh < g_hi - 1e-9:
         cv.line(xh, 0, max(g_lo, xh - band), -band, stroke="black", width=0.8)
         xh += 6 / s
-        k += 1
     inputs = [c for c in L.order if c in L.grm.inputs and L.parent.get(c) == L.base]
     motors = {}
     for lab in ground_axes:
@@ -981,6 +963,14 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
             cv.text(xx, zz, str(c), anchor="middle", size=9, dx=10, dy=-6.8, weight="bold", fill=colour[c])
 
     return _emit(cv, s, L, title, design)
+
+
+def _frustum(x: _Gear) -> tuple[float, float, float, float]:
+    """A bevel gear's outer and inner pitch radii and their distances from the apex along its axis
+    (signed by the side of the apex it is on): the pitch cone between R - F and R."""
+    g = math.radians(x.cone)
+    return (x.R * math.sin(g), (x.R - x.F) * math.sin(g), x.cone_dir * x.R * math.cos(g),
+            x.cone_dir * (x.R - x.F) * math.cos(g))
 
 
 def _gaps(layers, lo, hi) -> list[float]:
