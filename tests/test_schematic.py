@@ -297,3 +297,19 @@ def test_ids_are_unique():
         root = ET.fromstring(draw_design_file(obj, 1))
         found = [e.get("id") for e in root.iter() if e.get("id")]
         assert len(found) == len(set(found))
+
+
+def test_write_schematics_one_file_per_design(tmp_path, saved):
+    from atlas.gears.schematic import write_schematics
+
+    second = dict(copy.deepcopy(saved["designs"][0]), rank=2)
+    obj = dict(saved, designs=[saved["designs"][0], second],
+               best_per_geometry=[{"geometry": [{"carrier": 2, "axes": ["a", "b"], "kind": "spur"}],
+                                   "design": saved["designs"][0]},
+                                  {"geometry": [{"carrier": 2, "axes": ["a", "b"], "kind": "bevel"}], "design": None}])
+    paths = write_schematics(obj, tmp_path / "out")
+    assert [p.name for p in paths] == ["design-1.svg", "design-2.svg", "geometry-1.svg"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["design-1.svg", "design-2.svg", "geometry-1.svg"]
+    assert paths[0].read_text() == draw_design_file(saved, 1)
+    assert "fig3: design 2" in paths[1].read_text()
+    assert "best of geometry 2:a,b spur" in paths[2].read_text()

@@ -744,7 +744,10 @@ def schematic_svg(grm: GRM, train: dict, design: dict, options: dict | None = No
                 cv.poly([P(do, -ro), P(do, ro), P(di, ri), P(di, -ri)], gid=f"gear-{x.index}", fill=col + "40",
                         stroke=col, width=1.4, cls="gear bevel")
                 extend(x.link, x.axis, di, do)
-                gear_labels.append((x, P(do, ro), "start", 4, -3))
+                if x.cone_dir > 0:
+                    gear_labels.append((x, P(do, ro), "start", 4, -3))
+                else:
+                    gear_labels.append((x, P(do, ro), "end", -4, -3))
             c = ly["carrier"]
             reach = max([dp + x.cone_dir * x.R * math.cos(math.radians(x.cone)) for x in ly["on_q"]] + [dp])
             (x1, z1), (x2, z2) = T(fr, dp, apex), T(fr, reach + 3, apex)
@@ -1170,3 +1173,34 @@ def draw_design_file(path_or_dict, rank: int = 1) -> str:
             raise GRMError(f"{path}: not JSON ({exc.msg} at line {exc.lineno})") from None
     grm, train, design, options, title = saved_parts(obj, rank)
     return schematic_svg(grm, train, design, options, title=title)
+
+
+def write_schematics(obj: dict, outdir) -> list[Path]:
+    """One SVG per design of a `gears --format json` result (``design-<rank>.svg``), and one per
+    best design of each geometry (``geometry-<i>.svg``, 1-based, in the JSON's order). Each file
+    is written whole (a temporary name, then renamed). Returns the paths written."""
+    out = Path(outdir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise GRMError(f"cannot create {out}: {exc.strerror or exc}") from None
+    jobs = [(f"design-{d.get('rank', i + 1)}.svg", dict(obj, designs=[dict(d, rank=d.get("rank", i + 1))]),
+             d.get("rank", i + 1)) for i, d in enumerate(obj.get("designs", []))]
+    for i, b in enumerate(obj.get("best_per_geometry", []) or []):
+        if b.get("design") is not None:
+            geo = ", ".join(f"{g['carrier']}:{','.join(g['axes'])} {g['kind']}" for g in b.get("geometry", []))
+            d = dict(b["design"], rank=1)
+            sub = dict(obj, designs=[d], request=f"best of geometry {geo}" if geo else obj.get("request"))
+            jobs.append((f"geometry-{i + 1}.svg", sub, 1))
+    paths = []
+    for name, sub, rank in jobs:
+        svg = draw_design_file(sub, rank)
+        path = out / name
+        tmp = out / f".{name}.tmp"
+        try:
+            tmp.write_text(svg, encoding="utf-8")
+            tmp.replace(path)
+        except OSError as exc:
+            raise GRMError(f"cannot write {path}: {exc.strerror or exc}") from None
+        paths.append(path)
+    return paths
