@@ -109,8 +109,14 @@ def gears_command(target, example, pattern, jump_over, teeth, modules, pressure_
         progress.close()
     for n in r.notes:
         click.echo(f"grm-atlas: note: {n}", err=True)
+    out = r.to_json()
+    if draw_dir is not None:
+        from ..gears.schematic import write_schematics
+
+        paths = write_schematics(out, draw_dir)
+        click.echo(f"grm-atlas: wrote {len(paths)} drawing{'s' if len(paths) != 1 else ''} to {draw_dir}", err=True)
     if fmt == "json":
-        emit_json(r.to_json())
+        emit_json(out)
         return
     _print_text(r.label, grm, r.train, r.what, r.specs, r.opts, r.result, r.count_text())
     if r.geometry_note:

@@ -192,7 +192,7 @@ class GearsResult:
             "target": self.label,
             "inputs": list(self.grm.inputs),
             "request": self.what,
-            "options": options_json(opts),
+            "options": options_json(opts, train),
             "train": train_json(train),
             "groups": [{"carrier": g.carrier, "axes": list(g.axes), "pairs": [list(train.pairs[i].links) for i in g.pairs]}
                        for g in train.groups],
@@ -209,13 +209,18 @@ class GearsResult:
         return out
 
 
-def options_json(opts: Options) -> dict:
+def options_json(opts: Options, train=None) -> dict:
+    lengths = [{"group": g, "mm": mm(a)} for g, a in opts.lengths]
+    if train is not None:
+        for ln in lengths:
+            grp = train.groups[ln["group"]]
+            ln.update(carrier=grp.carrier, axes=list(grp.axes))
     return {"teeth": list(opts.teeth), "max_idlers": opts.max_idlers, "share": opts.share,
             "forced_shares": [[l, list(p)] for l, p in opts.forced], "gain_tolerance": fr(opts.gain_tolerance),
             "pressure_angle_deg": mm(opts.pressure_angle), "shaft_angle_deg": mm(opts.shaft_angle),
             "modules": [mm(m) for m in opts.modules], "planets": opts.planets,
             "addendum": mm(ADDENDUM), "dedendum": mm(DEDENDUM), "clearance_mm": mm(opts.clearance),
-            "lengths": [{"group": g, "mm": mm(a)} for g, a in opts.lengths],
+            "lengths": lengths,
             "min_teeth": opts.z_min, "min_ring_teeth": opts.ring_min, "gain_bound": mm(opts.max_gain), "work": opts.work}
 
 
@@ -365,7 +370,7 @@ def buildable(grm: GRM, train, opts: Options):
     from .physics import assess
 
     tj = train_json(train)
-    oj = options_json(opts)
+    oj = options_json(opts, train)
 
     def physical(d) -> None:
         dj = d.to_json(train)
