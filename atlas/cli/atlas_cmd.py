@@ -69,11 +69,18 @@ def make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit
     pat = parse_pattern(pattern) if pattern is not None else None
     if pat is not None and dofs and pat.dof not in dofs:
         raise GRMError(f"--pattern has {pat.dof} rows but --dof is {dof}")
-    if unit is not None:
+    return A.Filters(dofs, links, max_links, unit, jointed, jump_over, pat, limit)
+
+
+def open_filtered(db, f):
+    """The atlas of --db, once --unit names a unit of the catalogue or of this atlas (a derived
+    unit set's JU-d1 is known only from the atlas's own units table)."""
+    store = open_store(db)
+    if f.unit is not None:
         from .. import units as catalogue
 
-        catalogue.get(unit)  # unknown unit name: a clear error
-    return A.Filters(dofs, links, max_links, unit, jointed, jump_over, pat, limit)
+        catalogue.get(f.unit)  # unknown unit name: a clear error
+    return store
 
 
 class NullBar:
@@ -595,7 +602,7 @@ def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit
 
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     cols = LIST.select(fields)
-    store = open_store(db)
+    store = open_filtered(db, f)
     warn_incomplete(store)
     n = write_records((A.row_to_record(r) for r in A.query(store, f)), cols, fmt)
     click.echo(count_note(store, f, n), err=True)
@@ -645,7 +652,7 @@ def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
     from ..store.db import open_store
 
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
-    store = open_store(db)
+    store = open_filtered(db, f)
     if fmt in GRAPH_FORMATS:
         import json
 
@@ -746,7 +753,7 @@ def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
     from ..store.verify import verify_atlas
 
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
-    store = open_store(db)
+    store = open_filtered(db, f)
     warn_incomplete(store)
     rep = verify_atlas(store, f)
     problems, n = rep.problems, rep.checked

@@ -12,13 +12,19 @@ from .common import read_grm
 def resolve_grm(ref: str | None, example: str | None = None, db: str | None = None) -> GRM:
     """The GRM a command argument names: ``--example NAME``, '-' (stdin), a JSON file, or an
     atlas key (a unique prefix is enough) looked up in the database."""
+    return resolve(ref, example, db)[0]
+
+
+def resolve(ref: str | None, example: str | None = None, db: str | None = None):
+    """resolve_grm's GRM, and the atlas record when ``ref`` is a key (else None)."""
     if example is not None:
-        return load_example(example)
+        return load_example(example), None
     if ref == "-" or os.path.exists(ref) or ref.lower().endswith(".json"):
-        return read_grm(ref)
+        return read_grm(ref), None
     if looks_like_key(ref):
-        return lookup_key(ref, db)
-    return read_grm(ref)  # "no such file: ..."
+        rec = lookup_record(ref, db)
+        return GRM.from_json(rec.graph), rec
+    return read_grm(ref), None  # "no such file: ..."
 
 
 def looks_like_key(ref: str) -> bool:
@@ -26,22 +32,25 @@ def looks_like_key(ref: str) -> bool:
     return len(ref) >= 4 and all(c in "0123456789abcdef" for c in ref.lower())
 
 
-def lookup_key(key: str, db: str | None = None) -> GRM:
+def lookup_record(key: str, db: str | None = None):
     from ..store import atlas as A
     from ..store.db import open_store
 
-    rec = A.by_prefix(open_store(db), key)
-    return GRM.from_json(rec.graph)
+    return A.by_prefix(open_store(db), key)
 
 
-def decomposition_units(grm: GRM):
-    """The placements of the first decomposition of ``grm`` into units (for shading)."""
+def decomposition_units(grm: GRM, stored=()):
+    """The placements of the first decomposition of ``grm`` into units (for shading); else those
+    of the first of ``stored`` (an atlas record's decompositions: a derived unit set's units, such
+    as JU-d1, are not the catalogue's)."""
     from ..decompose import decompose
 
     decomps = decompose(grm, limit=1)
-    if not decomps:
-        raise GRMError("--units: this GRM has no decomposition into the catalogue's units")
-    return list(_flatten(decomps[0].placements))
+    if decomps:
+        return list(_flatten(decomps[0].placements))
+    if stored:
+        return [p for m in stored[0]["mtls"] for p in m["placements"]]
+    raise GRMError("--units: this GRM has no decomposition into the catalogue's units")
 
 
 def _flatten(placements):
@@ -71,8 +80,8 @@ def draw_command(file, example, output, units, db):
     from ..draw import output_format, draw
 
     output_format(output, None)  # a bad suffix fails before any work
-    grm = resolve_grm(file, example, db)
-    groups = decomposition_units(grm) if units else None
+    grm, rec = resolve(file, example, db)
+    groups = decomposition_units(grm, rec.decompositions if rec is not None else ()) if units else None
     draw(grm, output, units=groups)
     click.echo(f"wrote {output}")
 

@@ -7,8 +7,7 @@ import click
 
 from ..report import write_report
 from ..store import atlas as A
-from ..store.db import open_store
-from .atlas_cmd import count_note, db_option, filter_options, make_filters, progress_bar, quiet_option
+from .atlas_cmd import count_note, db_option, filter_options, make_filters, open_filtered, progress_bar, quiet_option
 
 
 @click.command("report")
@@ -23,7 +22,7 @@ def report_command(out, full_layout, jobs, dof, links, max_links, unit, jointed,
     """Write a self-contained HTML atlas (counts, cards loaded as you scroll, filters, pattern
     search, sorting, downloads, one anchor per GRM: index.html#KEY)."""
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
-    store = open_store(db)
+    store = open_filtered(db, f)
     counts = A.counts(store)
     try:
         Path(out).mkdir(parents=True, exist_ok=True)

@@ -128,6 +128,25 @@ def sync_units(store: Store, names: Iterable[str]) -> None:
                           graph=dumps({"thin": d["thin"], "gears": d["gears"]}), gain=dumps(d["gain"])))
 
 
+def register_stored_units(store: Store) -> None:
+    """Make the units an atlas was built with resolvable by name (atlas.units.get): a derived unit
+    set's new units (JU-d1, ...) are not in the catalogue, and every command reading the atlas's
+    decompositions needs them. Catalogue units are left to the catalogue."""
+    cat = catalogue.catalogue()
+    with store.session() as s:
+        rows = [r for r in s.scalars(select(UnitRow)) if r.name not in cat]
+    extra = []
+    for r in rows:
+        g = json.loads(r.graph)
+        source = "extended (derived)" if r.provenance == "extended" else "derived"
+        extra.append(catalogue.Unit(r.name, r.kind, source, tuple(tuple(map(str, e)) for e in g["thin"]),
+                                    tuple(tuple(map(str, e)) for e in g["gears"]), (), None))
+    try:
+        catalogue.register(extra)
+    except ValueError as exc:
+        raise GRMError(f"the atlas's {exc}") from None
+
+
 # ------------------------------------------------------------------ writing
 
 
@@ -466,7 +485,8 @@ def max_links_by_dof(store: Store) -> dict[int, int]:
         for r in s.scalars(select(Run).where(Run.command == "enumerate", Run.status == "done")):
             p = json.loads(r.params)
             for d in p.get("dofs", []):
-                if p.get("units") in ("published", "extended") and p.get("jointed") == "any":
+                # the derived sets hold every published unit (and JU-d1 ...): complete as well
+                if p.get("units") in ("published", "extended", "derived", "derived-extended") and p.get("jointed") == "any":
                     out[d] = max(out.get(d, 0), p["max_links"])
     return out
 

@@ -242,7 +242,7 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
         eng.dispose()
         raise GRMError(f"database {describe_url(url)} holds no atlas yet: run `grm-atlas enumerate` on it first")
     if version is not None and version < target and not create and not migrations.read_needs_upgrade(version):
-        return store  # only views are missing, which no command reads: a read open writes nothing
+        return _with_units(store)  # only views are missing, which no command reads: a read open writes nothing
     if version is None or version < target:
         try:
             with deferred_signals():
@@ -250,6 +250,18 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
         except SQLAlchemyError as exc:
             eng.dispose()
             raise db_error(exc, url) from None
+    return _with_units(store)
+
+
+def _with_units(store: Store) -> Store:
+    """The store, its units resolvable by name (a derived unit set's JU-d1 ...)."""
+    from .atlas import register_stored_units
+
+    try:
+        register_stored_units(store)
+    except GRMError:
+        store.close()
+        raise
     return store
 
 
