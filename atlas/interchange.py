@@ -75,6 +75,43 @@ def graph6_line(G: "nx.Graph") -> str:
     return nx.to_graph6_bytes(H, nodes=sorted(H), header=False).decode("ascii")
 
 
+# The GraphML keys of to_networkx's attributes, one per (element, name): declared once in the
+# header, so that each graph is written as it comes (networkx's GraphMLWriter keeps every graph's
+# attributes and appends them again to all earlier graphs at each add_graph_element: quadratic,
+# and the earlier graphs' <data> elements repeated). Ids and layout as networkx writes one graph.
+GRAPHML_KEYS = (("graph", "key", "string"), ("graph", "dof", "long"), ("node", "role", "string"),
+                ("node", "primary_index", "long"), ("node", "input_column", "long"), ("edge", "kind", "string"),
+                ("edge", "axis", "string"), ("edge", "pivot", "long"), ("edge", "ratio", "string"))
+_KEY_ID = {(elem, name): f"d{i}" for i, (elem, name, _) in enumerate(GRAPHML_KEYS)}
+GRAPHML_HEAD = (
+    '<graphml xmlns="http://graphml.graphdrawing.org/xmlns" xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
+    'xsi:schemaLocation="http://graphml.graphdrawing.org/xmlns http://graphml.graphdrawing.org/xmlns/1.0/graphml.xsd">\n'
+    + "".join(f'  <key id="{_KEY_ID[e, nm]}" for="{e}" attr.name="{nm}" attr.type="{t}" />\n'
+              for e, nm, t in reversed(GRAPHML_KEYS)))
+
+
+def _xml(x) -> str:
+    from xml.sax.saxutils import escape
+
+    return escape(str(x), {'"': "&quot;"})
+
+
+def _graphml_data(elem: str, data: dict, indent: str) -> list[str]:
+    return [f'{indent}<data key="{_KEY_ID[elem, k]}">{_xml(v)}</data>\n' for k, v in data.items()]
+
+
+def graphml_graph(G: "nx.Graph") -> str:
+    """One ``<graph>`` element of to_networkx's graph (its key as the element's id)."""
+    out = [f'  <graph edgedefault="undirected" id="{_xml(G.graph["key"])}">\n']
+    for v, d in G.nodes(data=True):
+        out += [f'    <node id="{_xml(v)}">\n', *_graphml_data("node", d, "      "), "    </node>\n"]
+    for a, b, d in G.edges(data=True):
+        out += [f'    <edge source="{_xml(a)}" target="{_xml(b)}">\n', *_graphml_data("edge", d, "      "), "    </edge>\n"]
+    out += _graphml_data("graph", G.graph, "    ")
+    out.append("  </graph>\n")
+    return "".join(out)
+
+
 def write(fmt: str, grms: Iterable[tuple[str, GRM]], out: TextIO) -> int:
     """Write (key, GRM) pairs to ``out`` in ``fmt``; returns how many were written."""
     import networkx as nx
@@ -83,17 +120,11 @@ def write(fmt: str, grms: Iterable[tuple[str, GRM]], out: TextIO) -> int:
         raise ValueError(f"unknown graph format {fmt!r} (have: {', '.join(FORMATS)})")
     n = 0
     if fmt == "graphml":
-        from networkx.readwrite.graphml import GraphMLWriter
-
-        w = GraphMLWriter(encoding="utf-8", prettyprint=True)
+        out.write(GRAPHML_HEAD)
         for key, g in grms:
-            G = to_networkx(g, key)
-            G.graph["id"] = key  # the <graph id="..."> attribute (networkx takes it out of the data)
-            w.add_graph_element(G)
+            out.write(graphml_graph(to_networkx(g, key)))
             n += 1
-        out.write(str(w))
-        if not str(w).endswith("\n"):
-            out.write("\n")
+        out.write("</graphml>\n")
         return n
     for key, g in grms:
         G = to_networkx(g, key)

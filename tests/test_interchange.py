@@ -84,3 +84,30 @@ def test_the_cli_names_the_graph_formats_of_the_core():
     from atlas.interchange import FORMATS
 
     assert GRAPH_FORMATS == FORMATS
+
+
+def test_graphml_streams_each_graph_once(atlas9, tmp_path):
+    """Every GRM's <graph> holds its own <data> only, the same whatever graphs precede it (the
+    document grows linearly), and every graph reads back isomorphic to its stored GRM."""
+    text = _export(atlas9, "graphml")
+    records = [json.loads(x) for x in _export(atlas9, "jsonl", "--fields", "key,graph").splitlines()]
+    n = len(records)
+    assert n > 40
+    assert text.count("<graph ") == n
+    assert text.count('<data key="d2">base</data>') == n  # one base link per graph
+    head = text[:text.index("  <graph ")]
+    assert head.count("<key ") == 9
+    # the last graph alone is written exactly as within the whole document
+    last = _export(atlas9, "graphml", "--dof", "3", "--links", "9")
+    tail = last[last.rindex("  <graph "):]
+    assert text.endswith(tail)
+    path = tmp_path / "all.graphml"
+    path.write_text(text)
+    graphs = list(GraphMLReader(node_type=int)(path=str(path)))
+    assert [g.graph["key"] for g in graphs] == [r["key"] for r in records]
+    for G, r in zip(graphs, records):
+        want = to_networkx(GRM.from_json(r["graph"]), r["key"])
+        assert nx.is_isomorphic(G, want, node_match=NODE, edge_match=EDGE)
+        assert G.graph["dof"] == want.graph["dof"]
+        # no attribute repeated: each node's and edge's data is exactly the GRM's
+        assert dict(G.nodes(data=True)) == dict(want.nodes(data=True))
