@@ -469,7 +469,14 @@ def test_bad_urls(tmp_path):
     f = tmp_path / "afile"
     f.write_text("this is not an SQLite database\n" * 100)
     r = invoke("enumerate", "--dof", "2", "--max-links", "5", "--quiet", "--db", f / "sub" / "a.sqlite")
-    assert_one_line_error(r, "cannot create the folder")
+    assert_one_line_error(r, "cannot create the database", f"the folder {f / 'sub'} does not exist")
+    r = invoke("enumerate", "--dof", "2", "--max-links", "5", "--quiet", "--db", f / "a.sqlite")
+    assert_one_line_error(r, f"the folder {f} is not a folder")
+    # a missing folder is refused, not made: nothing is created
+    missing = tmp_path / "nonexistent" / "dir" / "atlas.sqlite"
+    for cmd in (["enumerate", "--dof", "2", "--max-links", "5", "-q"], ["counts"]):
+        assert_one_line_error(invoke(*cmd, "--db", missing), str(missing))
+    assert not (tmp_path / "nonexistent").exists()
     # a file that is not a database, a directory, an SQLite database that is not an atlas
     for cmd in (["counts"], ["enumerate", "--dof", "2", "--max-links", "5", "-q"]):
         assert_one_line_error(invoke(*cmd, "--db", f), "not an SQLite database")

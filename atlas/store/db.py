@@ -200,7 +200,12 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
                     f"no atlas database at {path}: build one with `grm-atlas enumerate --dof 3 --max-links 9` "
                     f"(or name another with --db / ${ENV})"
                 )
-            if not p.parent.exists():
+            if not p.parent.is_dir():
+                # only the default's folder (db/ under the cwd) is made: a folder missing from a
+                # path given is more likely a typo than a wish for new folders
+                if p.parent.exists() or url != resolve_url(None) or os.environ.get(ENV):
+                    what = "is not a folder" if p.parent.exists() else "does not exist"
+                    raise GRMError(f"cannot create the database {path}: the folder {p.parent} {what}")
                 try:
                     p.parent.mkdir(parents=True, exist_ok=True)
                 except OSError as exc:
