@@ -8,7 +8,9 @@ command's own).
 """
 from __future__ import annotations
 
+import errno
 import importlib
+import os
 import sys
 
 import click
@@ -87,6 +89,7 @@ class AtlasGroup(click.Group):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            sys.stdout.flush()  # here, not at exit: a full disk is reported like any other error
         except click.ClickException as exc:
             click.echo(f"grm-atlas: error: {exc.format_message()}", err=True)
             sys.exit(exc.exit_code)
@@ -100,8 +103,15 @@ class AtlasGroup(click.Group):
             else:
                 click.echo("grm-atlas: aborted", err=True)
             sys.exit(130)
-        except BrokenPipeError:  # `grm-atlas list | head`
+        except BrokenPipeError:  # `grm-atlas list | head`: the reader has what it wanted
+            _drop_stdout()
             sys.exit(0)
+        except OSError as exc:
+            if exc.errno not in OUTPUT_ERRNOS:
+                raise
+            _drop_stdout()  # what is still buffered cannot be written either
+            click.echo(f"grm-atlas: error: cannot write the output: {exc.strerror}", err=True)
+            sys.exit(1)
         except Exception as exc:
             # a stop signal whose raise waited for a line of the project's own code (atlas_cmd's
             # _raise_for) may land here, once enumerate has returned: exit 130 as a stop does
@@ -113,6 +123,21 @@ class AtlasGroup(click.Group):
         if not standalone_mode:
             return rv
         sys.exit(rv if isinstance(rv, int) else 0)
+
+
+# errors of a write that the disk or the device refused (`> /dev/full`), not of bad input
+OUTPUT_ERRNOS = {errno.ENOSPC, errno.EIO, errno.EFBIG, errno.EDQUOT, errno.EPIPE}
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit, which would fail the
+    same way, has nothing to report."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):  # not a real file (a test's CliRunner)
+        pass
 
 
 @click.group(cls=AtlasGroup, context_settings={"help_option_names": ["-h", "--help"]})
