@@ -59,6 +59,10 @@ def load(name: str) -> click.Command:
     return getattr(importlib.import_module(module), attr)
 
 
+class Interrupted(Exception):
+    """A KeyboardInterrupt (Ctrl-C) that ended a command: exit 130 with one line."""
+
+
 class AtlasGroup(click.Group):
     def list_commands(self, ctx):
         return sorted(set(self.commands) | set(LAZY))
@@ -86,6 +90,13 @@ class AtlasGroup(click.Group):
             with formatter.section("Commands"):
                 formatter.write_dl(rows)
 
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            # past click, which would turn it into Abort after writing an empty line to stderr
+            raise Interrupted(ctx.invoked_subcommand) from None
+
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
@@ -96,12 +107,13 @@ class AtlasGroup(click.Group):
         except GRMError as exc:
             click.echo(f"grm-atlas: error: {exc}", err=True)
             sys.exit(2)
-        except click.Abort:
+        except (click.Abort, Interrupted) as exc:  # Ctrl-C, in any command (gears' solver included)
             cmd = sys.modules.get("atlas.cli.atlas_cmd")  # loaded only if an atlas command ran
-            if cmd is not None and cmd.interrupted_after_done():
+            other = isinstance(exc, Interrupted) and exc.args[0] != "enumerate"
+            if cmd is not None and not other and cmd.interrupted_after_done():
                 click.echo(cmd.AFTER_DONE, err=True)  # Ctrl-C in the command's last moments
             else:
-                click.echo("grm-atlas: aborted", err=True)
+                click.echo("grm-atlas: interrupted", err=True)
             sys.exit(130)
         except BrokenPipeError:  # `grm-atlas list | head`: the reader has what it wanted
             _drop_stdout()

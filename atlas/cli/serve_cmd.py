@@ -51,7 +51,9 @@ def serve_command(db, port, host):
     path = os.path.abspath(path)
     ds = build(path, _ro_url(path))
     click.echo(f"grm-atlas: serving {path} read-only at http://{host}:{port}/ (Ctrl-C stops)", err=True)
-    uvicorn.run(ds.app(), host=host, port=port, log_level="warning", lifespan="on")
+    # Server.run, not uvicorn.run: that one swallows the KeyboardInterrupt that the server raises
+    # again once it has shut down on Ctrl-C, and the command would end with exit 0
+    uvicorn.Server(uvicorn.Config(ds.app(), host=host, port=port, log_level="warning", lifespan="on")).run()
 
 
 COMMANDS = [serve_command]
