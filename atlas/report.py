@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import html
 import json
+import os
 import re
+import shutil
+import signal
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable
@@ -20,7 +23,7 @@ from sympy.printing.mathml import mathml
 
 from .enumerate import GRMRecord
 from .exprs import parse
-from .model import GRM
+from .model import GRM, GRMError
 
 _SUB = re.compile(r"(<msub><mi>e</mi><mrow><mi>[^<]*</mi>)<mo> </mo>")
 
@@ -276,7 +279,53 @@ def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict], ti
     each drawing depends on its graph only). Records are consumed in chunks and written as they
     come, so memory holds one chunk of cards at a time."""
     out = Path(out)
-    (out / "svg").mkdir(parents=True, exist_ok=True)
+    _check_replaceable(out)
+    # written beside it and renamed into place: an interrupted run leaves the previous report whole
+    part = out.parent / f".{out.name}.{os.getpid()}.part"
+    if part.exists():
+        shutil.rmtree(part)
+    try:
+        n = _write_files(part, records, counts, title, progress, full_layout, jobs)
+        _replace(part, out)
+    except BaseException:
+        shutil.rmtree(part, ignore_errors=True)
+        raise
+    return n
+
+
+REPORT_FILES = {"index.html", "data.js", "atlas.json", "svg"}
+
+
+def _check_replaceable(out: Path) -> None:
+    """A new folder, or one holding a report only: replacing it loses nothing else."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise GRMError(f"--out {out} is a file, not a folder")
+    other = sorted(p.name for p in out.iterdir() if p.name not in REPORT_FILES)
+    if other:
+        more = f" and {len(other) - 3} more" if len(other) > 3 else ""
+        raise GRMError(f"--out {out} holds files that are not a report's ({', '.join(other[:3])}{more}): "
+                       f"name a new or empty folder, or a report's")
+
+
+def _replace(part: Path, out: Path) -> None:
+    """Rename ``part`` to ``out``, the old ``out`` (if any) removed; Ctrl-C and SIGTERM wait until
+    both renames are done, so ``out`` is always one whole report."""
+    old = out.parent / f".{out.name}.{os.getpid()}.old"
+    stop = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+    try:
+        if out.exists():
+            os.rename(out, old)
+        os.rename(part, out)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, stop)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _write_files(out: Path, records, counts, title, progress, full_layout, jobs) -> int:
+    (out / "svg").mkdir(parents=True)
     n, dofs, links, units = 0, set(), set(), set()
     pool = None
     if jobs > 1:

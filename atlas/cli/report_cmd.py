@@ -25,7 +25,7 @@ def report_command(out, full_layout, jobs, dof, links, max_links, unit, jointed,
     store = open_filtered(db, f)
     counts = A.counts(store)
     try:
-        Path(out).mkdir(parents=True, exist_ok=True)
+        Path(out).parent.mkdir(parents=True, exist_ok=True)  # the report is written beside --out first
     except OSError as exc:
         from ..model import GRMError
 
