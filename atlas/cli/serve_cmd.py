@@ -1,6 +1,8 @@
 """`grm-atlas serve [--db URL] [--port P] [--host H]`: the atlas in Datasette, read-only."""
 from __future__ import annotations
 
+import errno
+
 import click
 
 from ..model import GRMError
@@ -50,10 +52,34 @@ def serve_command(db, port, host):
 
     path = os.path.abspath(path)
     ds = build(path, _ro_url(path))
+    sock = _bind(host, port)  # before saying "serving": a busy port is one line, exit 2
     click.echo(f"grm-atlas: serving {path} read-only at http://{host}:{port}/ (Ctrl-C stops)", err=True)
     # Server.run, not uvicorn.run: that one swallows the KeyboardInterrupt that the server raises
     # again once it has shut down on Ctrl-C, and the command would end with exit 0
-    uvicorn.Server(uvicorn.Config(ds.app(), host=host, port=port, log_level="warning", lifespan="on")).run()
+    server = uvicorn.Server(uvicorn.Config(ds.app(), host=host, port=port, log_level="warning", lifespan="on"))
+    server.run(sockets=[sock])
+
+
+def _bind(host: str, port: int):
+    """A listening socket on host:port, as uvicorn would open it (GRMError if that fails)."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise GRMError(f"--host {host}: {exc.strerror}") from None
+    family, kind, proto, _, addr = infos[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(addr)
+        sock.listen(2048)
+    except OSError as exc:
+        sock.close()
+        what = "is in use" if exc.errno == errno.EADDRINUSE else f"cannot be opened: {exc.strerror}"
+        raise GRMError(f"--port {port} on {host} {what}") from None
+    sock.set_inheritable(True)
+    return sock
 
 
 COMMANDS = [serve_command]

@@ -38,16 +38,81 @@ def matches_pattern(value, pattern) -> int | None:
         rows = [["0" if str(x).strip() == "0" else "x" for x in r] for r in json.loads(value)]
     else:
         rows = [r.split() for r in value.split("/")]
+    if pattern_error(pattern) is not None:
+        # SQLite reports any exception of a function as "user-defined function raised
+        # exception": the canned query's page and JSON carry pattern_error's text instead
+        raise ValueError(pattern_error(pattern))
+    return int(_pattern(str(pattern)).matches_rows(rows))
+
+
+@lru_cache(maxsize=256)
+def pattern_error(pattern) -> str | None:
+    """The CLI's one-line message for a bad pattern (None for a good one)."""
     try:
-        pat = _pattern(str(pattern))
+        _pattern(str(pattern))
     except GRMError as exc:
-        raise ValueError(str(exc).replace("--pattern", "pattern")) from None
-    return int(pat.matches_rows(rows))
+        return str(exc).replace("--pattern", "pattern")
+    return None
+
+
+PATTERN_QUERY = f"/{DB_NAME}/pattern"  # the canned query's path (app.QUERIES["pattern"])
 
 
 @hookimpl
 def prepare_connection(conn):
     conn.create_function("grm_matches_pattern", 2, matches_pattern, deterministic=True)
+
+
+@hookimpl
+def extra_template_vars(template, request):
+    """The canned pattern query's page after a bad pattern (see asgi_wrapper): its message, and
+    the pattern as typed in the form."""
+    bad = request.scope.get("grm_bad_pattern") if request is not None else None
+    if not bad or not template.startswith("query"):
+        return {}
+    return {"error": bad[1], "named_parameter_values": {"pattern": bad[0]}}
+
+
+@hookimpl
+def asgi_wrapper(datasette):
+    """The canned pattern query with a bad pattern answers 400 with the CLI's message, and runs no
+    SQL: SQLite would report the function's exception as "user-defined function raised exception",
+    and Datasette log it on every request. The JSON is answered here; the page is Datasette's,
+    for an empty pattern (no rows), with the message (extra_template_vars)."""
+
+    def wrap(app):
+        async def wrapped(scope, receive, send):
+            path = scope.get("path", "") if scope.get("type") == "http" else ""
+            if path.removesuffix(".json") == PATTERN_QUERY:
+                from urllib.parse import parse_qs, urlencode
+
+                args = parse_qs(scope.get("query_string", b"").decode("latin-1"), keep_blank_values=True)
+                pattern = (args.get("pattern") or [""])[0]
+                msg = pattern_error(pattern) if pattern.strip() else None
+                if msg and path.endswith(".json"):
+                    from datasette.utils.asgi import Response
+
+                    await Response.json({"ok": False, "error": msg, "rows": [], "database": DB_NAME,
+                                         "query_name": "pattern"}, status=400).asgi_send(send)
+                    return
+                if msg:
+                    args["pattern"] = [""]
+                    scope = dict(scope, query_string=urlencode(args, doseq=True).encode(), grm_bad_pattern=(pattern, msg))
+                    send = _with_status(send, 400)
+            await app(scope, receive, send)
+
+        return wrapped
+
+    return wrap
+
+
+def _with_status(send, status: int):
+    async def sending(message):
+        if message.get("type") == "http.response.start":
+            message = dict(message, status=status)
+        await send(message)
+
+    return sending
 
 
 @hookimpl
