@@ -39,7 +39,8 @@ def ratio(j, k) -> sympy.Symbol:
 
 
 _SYM = r"e_[A-Za-z0-9]+_[A-Za-z0-9]+"
-_TOKEN = re.compile(rf"\s*(?:(?P<num>\d+(?:\.\d+)?)|(?P<sym>{_SYM})|(?P<op>\*\*|[-+*/^()]))")
+# re.ASCII: \d would take any script's digits (Arabic-Indic '٣' read as 3)
+_TOKEN = re.compile(rf"\s*(?:(?P<num>\d+(?:\.\d+)?)|(?P<sym>{_SYM})|(?P<op>\*\*|[-+*/^()]))", re.ASCII)
 MAX_TEXT = 20000
 # Bounds on every number read from text (command line, file or database), checked on the text
 # before any conversion: Python's int() refuses more than 4300 digits with a traceback, and
@@ -156,8 +157,8 @@ class _Parser:
         raise ParseError(f"unexpected {val!r} in expression {self.text!r}")
 
 
-_DECIMAL = re.compile(r"(?P<sign>[+-]?)(?P<int>\d*)(?:\.(?P<frac>\d*))?(?:[eE](?P<exp>[+-]?\d+))?")
-_INTEGER = re.compile(r"[+-]?\d+")
+_DECIMAL = re.compile(r"(?P<sign>[+-]?)(?P<int>\d*)(?:\.(?P<frac>\d*))?(?:[eE](?P<exp>[+-]?\d+))?", re.ASCII)
+_INTEGER = re.compile(r"[+-]?\d+", re.ASCII)
 
 
 def shown(text: str, width: int = 24) -> str:

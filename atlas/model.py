@@ -104,8 +104,8 @@ class GRM:
         if not text.strip():
             raise GRMError(f"{source}: empty input, expected a GRM JSON object")
         try:
-            obj = json.loads(text, parse_int=_bounded_int)
-        except GRMError as exc:  # from _bounded_int
+            obj = json.loads(text, parse_int=_bounded_int, object_pairs_hook=_unique_keys)
+        except GRMError as exc:  # from _bounded_int or _unique_keys
             raise GRMError(f"{source}: {exc}") from None
         except json.JSONDecodeError as exc:
             raise GRMError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
@@ -113,6 +113,9 @@ class GRM:
             raise GRMError(f"{source}: JSON nested too deeply") from None
         except ValueError as exc:  # an integer of more than 4300 digits
             raise GRMError(f"{source}: unreadable number in the JSON ({str(exc).split(':')[0]})") from None
+        where = _lone_surrogate(obj)
+        if where is not None:
+            raise GRMError(f"{source}: {where} holds a lone surrogate escape (\\ud800-\\udfff), which is not text")
         problem = first_error(obj)
         if problem is not None:
             raise GRMError(f"{source}: {problem}")
@@ -132,6 +135,36 @@ class GRM:
             tuple((lm(a), lm(b)) for a, b in self.gear_pairs),
             self.name,
         )
+
+
+def _unique_keys(pairs) -> dict:
+    """json.loads' object_pairs_hook: a key given twice is refused (json keeps the last silently)."""
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise GRMError(f"key {k!r} appears twice in one JSON object")
+        out[k] = v
+    return out
+
+
+def _lone_surrogate(obj, path: str = "the JSON") -> str | None:
+    """Where a string of the JSON holds a lone surrogate ('\\ud800' is valid JSON but no text:
+    printing or encoding it fails), else None."""
+    if isinstance(obj, str):
+        return path if any("\ud800" <= ch <= "\udfff" for ch in obj) else None
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if _lone_surrogate(k) is not None:
+                return f"a key of {path}"
+            found = _lone_surrogate(v, f"{path}[{k!r}]" if path != "the JSON" else f"{k!r}")
+            if found is not None:
+                return found
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            found = _lone_surrogate(v, f"{path}[{i}]")
+            if found is not None:
+                return found
+    return None
 
 
 MAX_INT_DIGITS = 40
