@@ -33,10 +33,37 @@ def _validator():
 
 def first_error(obj: Any) -> str | None:
     """None when obj satisfies the schema, else one line naming the first failing field."""
-    errors = list(_validator().iter_errors(obj))
+    cut = _cut_long_lists(obj)
+    errors = list(_validator().iter_errors(cut[0] if cut else obj))
     if not errors:
         return None
-    return _describe(min(errors, key=_order))
+    err = min(errors, key=_order)
+    if cut and err.validator == "maxItems" and len(err.absolute_path) == 1 and err.absolute_path[0] in cut[1]:
+        field = err.absolute_path[0]
+        return f"{field}: {_size_text(field, cut[1][field])}: more than the {MAX_LINKS} this tool analyses"
+    return _describe(err)
+
+
+MAX_LINKS = 200  # atlas.canonical.MAX_LINKS, which the schema's maxItems follow
+
+
+def _size_text(field: str, n: int) -> str:
+    return {"primary": f"{n} links on the primary chain", "inputs": f"{n} input links",
+            "turning_pairs": f"{n} turning pairs, so {n + 1} links", "gear_pairs": f"{n} gear pairs"}.get(field, f"{n} items")
+
+
+def _cut_long_lists(obj: Any):
+    """(a copy of obj with each top-level list longer than its maxItems cut to one item more,
+    their true lengths), or None if none is: the schema's walk checks every item before it gets
+    to maxItems (7 s for a 200,000-entry primary list), and one item more still fails it."""
+    if not isinstance(obj, dict):
+        return None
+    props = schema()["properties"]
+    long = {k: len(v) for k, v in obj.items()
+            if isinstance(v, list) and "maxItems" in props.get(k, {}) and len(v) > props[k]["maxItems"]}
+    if not long:
+        return None
+    return {k: (v[:props[k]["maxItems"] + 1] if k in long else v) for k, v in obj.items()}, long
 
 
 def _order(err):

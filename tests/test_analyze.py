@@ -886,12 +886,31 @@ def test_too_large_text_refused():
     assert time.perf_counter() - t < 10
 
 
-def test_long_primary_list_refused_quickly():
+def test_long_primary_list_refused_quickly(monkeypatch):
+    """Refused by its size (maxItems) before the schema's walk visits its items: the walk is
+    given the list cut to 201 items (counted, not timed: the machine may be loaded)."""
+    import atlas.schema as S
+
     doc = example("fig1")
     doc["primary"] = list(range(200_000))
+    walked = []
+    real = S._validator
+
+    class Counting:
+        def iter_errors(self, obj):
+            walked.append(len(obj["primary"]))
+            return real().iter_errors(obj)
+
+    monkeypatch.setattr(S, "_validator", Counting)
     t = time.perf_counter()
-    assert_one_line_error(invoke(["analyze", "-"], input=json.dumps(doc)), "primary")
-    assert time.perf_counter() - t < 10
+    assert_one_line_error(invoke(["analyze", "-"], input=json.dumps(doc)), "primary: 200000 links", "more than the 200")
+    assert walked == [201]
+    assert time.perf_counter() - t < 30  # generous: the walk of every item took 7.6 s
+    for field, item, what in (("inputs", 5, "5000 input links"), ("turning_pairs", [0, 1, "a"], "5000 turning pairs, so 5001 links"),
+                              ("gear_pairs", [1, 2], "5000 gear pairs")):
+        d = example("fig1")
+        d[field] = [item] * 5000 if field != "inputs" else list(range(5000))
+        assert_one_line_error(invoke(["analyze", "-"], input=json.dumps(d)), f"{field}: {what}: more than the 200")
 
 
 def test_forty_dof_singular_fails_quickly():
