@@ -198,6 +198,7 @@ _LIFELINE: list = []  # (pid, read fd, write fd) of the main process's lifeline 
 # a process forked by the main process checks this often that the main process is still its parent
 LIFELINE_POLL = 0.5
 _DONE: list = []  # the run marked done by this process's enumerate, once it is
+_RECORDED: list = []  # the run this process's enumerate started, once its row is stored
 AFTER_DONE = "grm-atlas: interrupted after the run had finished; the atlas is complete for it"
 
 
@@ -253,8 +254,7 @@ def _start_watchdog():
     def fire():
         try:
             _kill_children()
-            sys.stderr.write("grm-atlas: interrupted; stopped forcibly; what was written is whole; "
-                             "run the same command again to complete it\n")
+            sys.stderr.write(_forced_stop_message() + "\n")
             sys.stderr.flush()
         finally:
             os._exit(130)
@@ -262,6 +262,17 @@ def _start_watchdog():
     t = threading.Timer(STOP_DEADLINE, fire)
     t.daemon = True
     t.start()
+
+
+def _forced_stop_message() -> str:
+    if not _RECORDED:  # the database may not even be open yet: nothing of this run is stored
+        return NOT_RECORDED
+    return ("grm-atlas: interrupted; stopped forcibly; what was written is whole; "
+            "run the same command again to complete it")
+
+
+NOT_RECORDED = ("grm-atlas: interrupted before the run was recorded; no GRM was written; "
+                "run the same command again to complete it")
 
 
 def _after_fork_in_child():
@@ -375,7 +386,7 @@ def _after_done(signum, frame):
     os._exit(130)
 
 
-def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
+def _end_interrupted(store, run_id, stats, parts, done: bool, keys=()) -> None:
     """After SIGINT / SIGTERM: mark the run, stop the workers, say so, exit 130. Write
     transactions defer the signals (Store.session), so nothing is half-written here; the mark
     waits at most 1 s for another writer, else the run stays `running` for the next run to mark."""
@@ -383,8 +394,14 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
     _set_signal(signal.SIGINT, signal.SIG_IGN)
     marked = done
     if run_id is not None and not done:
+        written = {}
         try:
-            A.finish_run(store, run_id, "interrupted", stats.to_json(), timeout=1.0)
+            # what the run wrote, counted in the atlas: the workers' statistics know nothing of the store
+            written = A.run_written(store, run_id, keys)
+        except GRMError:
+            pass
+        try:
+            A.finish_run(store, run_id, "interrupted", {**stats.to_json(), **written}, timeout=1.0)
             marked = True
         except GRMError:
             pass
@@ -393,7 +410,7 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
     if done:
         msg = AFTER_DONE
     elif run_id is None:  # (the workers start before the store is opened)
-        msg = "grm-atlas: interrupted before the run was recorded; no GRM was written; run the same command again to complete it"
+        msg = NOT_RECORDED
     elif marked:
         msg = "grm-atlas: interrupted; what was written is whole; run the same command again to complete it"
     else:
@@ -435,7 +452,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
     _MAIN_PID = os.getpid()
-    for state in (_STOP, _RAISED, _FORK, _DONE):
+    for state in (_STOP, _RAISED, _FORK, _DONE, _RECORDED):
         state.clear()
     _lifeline()  # before the first fork
     # installed before the database is opened: from here on a signal always ends in exit 130
@@ -459,6 +476,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
             store = open_store(db, create=True)
             report = A.WriteReport()
             run_id = A.start_run(store, "enumerate", params.to_json())
+            _RECORDED.append(run_id)
             A.sync_units(store, names)
             freeze_long_lived()  # the store's modules, imported inside fewer_collections
             with progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
@@ -512,7 +530,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
                 f"in {elapsed:.1f} s -> {summary['database']}"
             )
     except (KeyboardInterrupt, _Terminated):
-        _end_interrupted(store, run_id, stats, parts, status == "done")
+        _end_interrupted(store, run_id, stats, parts, status == "done", keys)
     finally:
         try:
             if status == "failed" and parts is not None:
@@ -532,7 +550,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
                     _set_signal(signal.SIGTERM, old_term)
                     _set_signal(signal.SIGINT, old_int)
         except (KeyboardInterrupt, _Terminated):  # a stop signal while this block ran
-            _end_interrupted(store, run_id, stats, parts, status == "done")
+            _end_interrupted(store, run_id, stats, parts, status == "done", keys)
 
 
 # ------------------------------------------------------------------ counts

@@ -79,6 +79,17 @@ def _covers(a: dict, b: dict) -> bool:
     )
 
 
+def run_written(store: Store, run_id: int, keys: Iterable[str]) -> dict:
+    """What an interrupted run left in the atlas: ``distinct``, how many of the GRMs it found
+    (``keys``) are stored, and ``new``, how many it stored first."""
+    keys = list(keys)
+    with store.session() as s:
+        new = s.scalar(select(func.count()).select_from(GRMRow).where(GRMRow.run_id == run_id))
+        distinct = sum(s.scalar(select(func.count()).select_from(GRMRow).where(GRMRow.key.in_(part)))
+                       for part in _chunks(keys, 500))
+    return {"distinct": distinct, "new": new}
+
+
 def incomplete_runs(session) -> list[Run]:
     """Enumerate runs marked `interrupted` or `running` that no later finished run covers (same
     unit set and jointed choice, every DOF, at least as many links): the atlas may lack part of
