@@ -773,7 +773,8 @@ def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_filtered(db, f)
     warn_incomplete(store)
-    rep = verify_atlas(store, f)
+    with progress_bar(A.count(store, f), quiet, "verifying") as bar:
+        rep = verify_atlas(store, f, bar.update)
     problems, n = rep.problems, rep.checked
     if fmt == "json":
         emit_json({"checked": n, "problems": problems, "ok": not problems})
