@@ -34,9 +34,9 @@ def one_grm(db, where: str, params=()):
 
 def test_a_clean_atlas_verifies(db310):
     n = sql(db310, "SELECT COUNT(*) FROM grms")[0][0]
-    r = ok("verify", "--db", db310)
+    r = ok("verify", "--db", db310, "-q")
     assert r.stdout == f"verified {n} GRMs: everything stored re-derives\n"
-    assert r.stderr == ""  # a finished run: no warning
+    assert r.stderr == ""  # a finished run: no warning (and -q: no progress bar)
 
 
 def test_deleted_decomposition_is_missing(db):
