@@ -22,6 +22,28 @@ class Bounded(click.IntRange):
         return super().convert(value, param, ctx)
 
 
+class ShortText(click.ParamType):
+    """Text of at most ``max_chars`` characters: a longer value is refused with its start only
+    (atlas.exprs.shown), as --ratio's numbers are; the option's own parser and click would echo
+    all of it (10,000 digits)."""
+
+    name = "text"
+
+    def __init__(self, max_chars: int):
+        self.max_chars = max_chars
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and len(value) > self.max_chars:
+            from ..exprs import shown
+
+            self.fail(f"{shown(value)} is longer than {self.max_chars} characters", param, ctx)
+        return value
+
+
+def short_text(max_chars: int) -> ShortText:
+    return ShortText(max_chars)
+
+
 # the largest --limit: beyond it there is nothing to cut
 MAX_LIMIT = 10**9
 

@@ -8,14 +8,14 @@ from fractions import Fraction
 import click
 
 from ..canonical import analyse
-from ..exprs import parse_number
+from ..exprs import MAX_NUMBER_CHARS, parse_number
 from ..gears.model import DEFAULT_LIMIT, DEFAULT_MAX_IDLERS, MAX_IDLERS, MAX_LIMIT, fr, parse_teeth, train_of
 from ..gears.solve import MAX_GEOMETRIES, Options, best_per_geometry, diagnose, geometries, search, spec_for_jump_overs, specs_for_pattern
 from ..kinematics import check_solvable, tsai_matrix
 from ..model import GRMError, example_names
 from ..pattern import parse_pattern
 from .atlas_cmd import db_option
-from .common import emit_json
+from .common import bounded, emit_json, short_text
 from .draw_cmd import resolve_grm
 
 _NUMBER = re.compile(r"-?\d{1,12}(/\d{1,12}|\.\d{1,12})?")
@@ -97,18 +97,18 @@ def _geometry(train, spur, bevel) -> tuple:
 @click.option("--pattern", default=None, metavar="P", help="Wanted structure-matrix pattern, e.g. 'x x x / 0 0 x / 0 x 0'.")
 @click.option("--jump-over", "jump_over", multiple=True, metavar="JOINT:INPUT",
               help="Make entry (joint, input link) zero by its jump-over condition; repeatable.")
-@click.option("--teeth", default=None, metavar="MIN-MAX", help="Teeth of every gear [default: 17-100].")
-@click.option("--max-idlers", type=click.IntRange(0, MAX_IDLERS), default=DEFAULT_MAX_IDLERS, show_default=True,
+@click.option("--teeth", type=short_text(24), default=None, metavar="MIN-MAX", help="Teeth of every gear [default: 17-100].")
+@click.option("--max-idlers", type=bounded(0, MAX_IDLERS), default=DEFAULT_MAX_IDLERS, show_default=True,
               help="Idlers per spur pair.")
 @click.option("--share", multiple=True, metavar="auto|none|LINK:PARTNER,PARTNER",
               help="Shared gears: auto (search chooses), none, or force one gear on LINK for these partners.")
 @click.option("--spur", multiple=True, metavar="CARRIER:AXIS,AXIS", help="These two axes of the carrier are parallel (spur).")
 @click.option("--bevel", multiple=True, metavar="CARRIER:AXIS,AXIS", help="These two axes of the carrier intersect (bevel).")
-@click.option("--gain", "gains", multiple=True, metavar="ROW,COL=VALUE",
+@click.option("--gain", "gains", multiple=True, type=short_text(80), metavar="ROW,COL=VALUE",
               help="Wanted torque gain A[joint, input link] (exact); repeatable.")
-@click.option("--gain-tolerance", default="0", metavar="REL",
+@click.option("--gain-tolerance", type=short_text(MAX_NUMBER_CHARS), default="0", metavar="REL",
               help="Accept gains within this relative error, ranked by it [default: 0, exact].")
-@click.option("--limit", type=click.IntRange(1, MAX_LIMIT), default=DEFAULT_LIMIT, show_default=True, help="Designs to show.")
+@click.option("--limit", type=bounded(1, MAX_LIMIT), default=DEFAULT_LIMIT, show_default=True, help="Designs to show.")
 @click.option("--per-geometry/--no-per-geometry", default=True, show_default=True,
               help=f"Also give the best design of every geometry (each group spur or bevel) left open, "
                    f"when there are at most {MAX_GEOMETRIES}.")
