@@ -72,7 +72,7 @@ table.counts td,table.counts th{border:1px solid #bbb;padding:.15em .6em;text-al
 #filters input[type=search]{width:13em}
 #perr{color:#b00;font-size:.85em}
 #cards{display:flex;flex-wrap:wrap;gap:1em;margin-top:1em}
-.card{border:1px solid #ccc;border-radius:6px;padding:.7em;width:430px;background:#fff}
+.card{border:1px solid #ccc;border-radius:6px;padding:.7em;width:430px;background:#fff;scroll-margin-top:var(--bar,7em)}
 .card.target{outline:3px solid #e90}
 .card h2{font-size:.95em;font-family:monospace;margin:0 0 .3em}
 .card h2 a{color:inherit;text-decoration:none}
@@ -188,6 +188,9 @@ function apply(){
   $('shown').textContent = shown.length;
   renderMore();
 }
+function barMargin(){  // a card scrolled to (#KEY, by the browser or by openHash) clears the sticky filter bar
+  document.documentElement.style.setProperty('--bar', ($('filters').offsetHeight + 8) + 'px');
+}
 function openHash(){
   var key = decodeURIComponent(location.hash.slice(1));
   if (!key) return;
@@ -203,8 +206,8 @@ function openHash(){
   if (prev) prev.classList.remove('target');
   var el = document.getElementById(key);
   el.classList.add('target');
+  barMargin();
   el.scrollIntoView({block: 'start'});
-  window.scrollBy(0, -($('filters').offsetHeight + 8));  // clear of the sticky filter bar
 }
 function exportText(kind){
   var rows = shown.map(function(g){
@@ -237,6 +240,8 @@ new IntersectionObserver(function(es){
   if (es.some(function(e){ return e.isIntersecting; }) && rendered < shown.length) renderMore();
 }, {rootMargin: '800px'}).observe($('more'));
 window.addEventListener('hashchange', openHash);
+window.addEventListener('resize', barMargin);  // the bar wraps to more lines on a narrow window
+barMargin();
 apply();
 openHash();
 })();
@@ -270,14 +275,15 @@ def _chunks(it, n):
         yield chunk
 
 
-def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict], title: str = "grm-atlas",
+def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict] | None = None, title: str = "grm-atlas",
                  progress: Callable[[int], None] | None = None, full_layout: bool = False, jobs: int = 1) -> int:
     """Write DIR/index.html, DIR/data.js and DIR/svg/<key>.svg; returns the number of GRMs.
 
     Drawings use the quick layout (:func:`atlas.draw.layout` with ``quick=True``) unless
     ``full_layout``; with ``jobs`` > 1 they are laid out by that many processes (the same bytes:
     each drawing depends on its graph only). Records are consumed in chunks and written as they
-    come, so memory holds one chunk of cards at a time."""
+    come, so memory holds one chunk of cards at a time. The counts table is ``counts`` (rows as
+    atlas.store.atlas.counts gives them), by default that of the records written."""
     out = Path(out)
     _check_replaceable(out)
     # written beside it and renamed into place: an interrupted run leaves the previous report whole
@@ -326,7 +332,7 @@ def _replace(part: Path, out: Path) -> None:
 
 def _write_files(out: Path, records, counts, title, progress, full_layout, jobs) -> int:
     (out / "svg").mkdir(parents=True)
-    n, dofs, links, units = 0, set(), set(), set()
+    n, dofs, links, units, tally = 0, set(), set(), set(), {}
     pool = None
     if jobs > 1:
         import multiprocessing
@@ -340,11 +346,18 @@ def _write_files(out: Path, records, counts, title, progress, full_layout, jobs)
                 files = pool.map(_card_files, args, chunksize=4) if pool else map(_card_files, args)
                 for rec, (svg, line) in zip(chunk, files):
                     n = _write_card(out, data, rec, svg, line, n, dofs, links, units, progress)
+                    t = tally.setdefault((rec.dof, rec.links), [0, 0, 0])
+                    t[0] += 1
+                    t[1] += bool(rec.jointed)
+                    t[2] += bool(rec.jump_over_capable)
             data.write("]};\n")
     finally:
         if pool:
             pool.close()
             pool.join()
+    if counts is None:  # the GRMs of this report, not the whole atlas (a filtered report)
+        counts = [{"dof": d, "links": nl, "total": t, "disjointed": t - j, "jointed": j, "jump_over": o}
+                  for (d, nl), (t, j, o) in sorted(tally.items())]
     _write_page(out, n, counts, title, dofs, links, units)
     return n
 

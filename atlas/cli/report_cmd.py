@@ -23,7 +23,6 @@ def report_command(out, full_layout, jobs, dof, links, max_links, unit, jointed,
     search, sorting, downloads, one anchor per GRM: index.html#KEY)."""
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     store = open_filtered(db, f)
-    counts = A.counts(store)
     try:
         Path(out).parent.mkdir(parents=True, exist_ok=True)  # the report is written beside --out first
     except OSError as exc:
@@ -32,7 +31,7 @@ def report_command(out, full_layout, jobs, dof, links, max_links, unit, jointed,
         raise GRMError(f"cannot create --out folder {out}: {exc.strerror}") from None
     recs = (A.row_to_record(r) for r in A.query(store, f))  # streamed: the atlas is never all in memory
     with progress_bar(A.count(store, f), quiet, "drawing") as bar:
-        n = write_report(Path(out), _ticking(recs, bar), counts, full_layout=full_layout, jobs=jobs)
+        n = write_report(Path(out), _ticking(recs, bar), full_layout=full_layout, jobs=jobs)
     click.echo(f"wrote {count_note(store, f, n)} to {Path(out) / 'index.html'}")
 
 
