@@ -7,6 +7,7 @@ import json
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from fractions import Fraction
+from functools import lru_cache
 from operator import itemgetter
 from typing import TYPE_CHECKING, Iterable, Iterator
 
@@ -139,13 +140,23 @@ def sync_units(store: Store, names: Iterable[str]) -> None:
                           graph=dumps({"thin": d["thin"], "gears": d["gears"]}), gain=dumps(d["gain"])))
 
 
+@lru_cache(maxsize=1)
+def _catalogue_names() -> frozenset:
+    """The names of atlas.units.catalogue(), read from the same package file."""
+    from importlib import resources
+
+    return frozenset(json.loads((resources.files("atlas.data") / "units.json").read_text()))
+
+
 def register_stored_units(store: Store) -> None:
     """Make the units an atlas was built with resolvable by name (atlas.units.get): a derived unit
     set's new units (JU-d1, ...) are not in the catalogue, and every command reading the atlas's
     decompositions needs them. Catalogue units are left to the catalogue."""
-    cat = catalogue.catalogue()
+    cat = _catalogue_names()
     with store.session() as s:
         rows = [r for r in s.scalars(select(UnitRow)) if r.name not in cat]
+    if not rows:
+        return  # (without importing atlas.units, which loads pynauty: `counts` needs neither)
     extra = []
     for r in rows:
         g = json.loads(r.graph)
