@@ -5,27 +5,19 @@ raised where their work runs, gears' included (its solver may turn a real SIGINT
 KeyboardInterrupt raised from the command's code)."""
 from __future__ import annotations
 
-import json
 import signal
-import socket
-import subprocess
-import sys
-import time
 
 import pytest
 
 import atlas.model as M
-from atlas_helpers import invoke
+from atlas_helpers import built_db, invoke, serving
 
 EXAMPLES = M.__file__.rsplit("/", 1)[0] + "/data/examples"
 
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
-    path = str(tmp_path_factory.mktemp("cc") / "a.sqlite")
-    r = invoke("enumerate", "--dof", "2", "--max-links", "7", "--db", path, "-q")
-    assert r.exit_code == 0, r.output
-    return path
+    return str(built_db(tmp_path_factory, "2", 7))
 
 
 def _interrupting(*a, **k):
@@ -59,35 +51,11 @@ def test_ctrl_c_while_listing_is_130_and_one_line(db, monkeypatch):
         assert r.stderr.splitlines()[-1:] == ["grm-atlas: interrupted"] and r.stderr.count("\n") == 1, (cmd, r.stderr)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_ctrl_c_stops_serve_with_130(db):
     pytest.importorskip("datasette")
-    port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "atlas.cli", "serve", "--db", db, "--port", str(port)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        first = proc.stderr.readline()  # "serving ..." once the port is bound
-        assert first.startswith("grm-atlas: serving "), first
-        deadline = time.time() + 60
-        while True:  # until it answers: the signal then reaches a running server
-            try:
-                import urllib.request
-
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/-/versions.json", timeout=10) as r:
-                    assert json.loads(r.read())
-                break
-            except OSError:
-                assert time.time() < deadline and proc.poll() is None
-                time.sleep(0.3)
+    with serving(db) as (base, proc):  # it answers: the signal reaches a running server
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     assert proc.returncode == 130, (proc.returncode, err)
-    assert err == "grm-atlas: interrupted\n" and out == ""
+    lines = err.splitlines()
+    assert lines[0].startswith("grm-atlas: serving ") and lines[1:] == ["grm-atlas: interrupted"] and out == ""

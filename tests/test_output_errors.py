@@ -8,15 +8,12 @@ import sys
 
 import pytest
 
-from atlas_helpers import invoke
+from atlas_helpers import built_db
 
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
-    path = str(tmp_path_factory.mktemp("out") / "a.sqlite")
-    r = invoke("enumerate", "--dof", "2-3", "--max-links", "8", "--db", path, "-q")
-    assert r.exit_code == 0, r.output
-    return path
+    return str(built_db(tmp_path_factory, "2-3", 8))
 
 
 def _grm_atlas(*args, stdout):

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from atlas_helpers import invoke
+from atlas_helpers import built_db, invoke
 from test_report import _need_browser, chrome, severe
 
 ROW = re.compile(r"<tr><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td></tr>")
@@ -17,10 +17,7 @@ COLS = ("dof", "links", "total", "disjointed", "jointed", "jump_over")
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
-    path = str(tmp_path_factory.mktemp("rp") / "a.sqlite")
-    r = invoke("enumerate", "--dof", "2-3", "--max-links", "8", "--db", path, "-q")
-    assert r.exit_code == 0, r.output
-    return path
+    return str(built_db(tmp_path_factory, "2-3", 8))
 
 
 def _table(out):

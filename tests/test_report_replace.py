@@ -9,15 +9,12 @@ import hashlib
 import pytest
 
 import atlas.report as R
-from atlas_helpers import assert_one_line_error, invoke
+from atlas_helpers import assert_one_line_error, built_db, invoke
 
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
-    path = str(tmp_path_factory.mktemp("rr") / "a.sqlite")
-    r = invoke("enumerate", "--dof", "2", "--max-links", "7", "--db", path, "-q")
-    assert r.exit_code == 0, r.output
-    return path
+    return str(built_db(tmp_path_factory, "2", 7))
 
 
 def _tree(d):

@@ -8,14 +8,13 @@ import json
 import socket
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.parse
 import urllib.request
 
 import pytest
 
-from atlas_helpers import PREFIX, invoke
+from atlas_helpers import PREFIX, built_db, invoke, serving
 
 pytest.importorskip("datasette")
 BAD = "x x / 0 q"
@@ -23,16 +22,7 @@ BAD = "x x / 0 q"
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
-    path = str(tmp_path_factory.mktemp("se") / "a.sqlite")
-    r = invoke("enumerate", "--dof", "2", "--max-links", "6", "--db", path, "-q")
-    assert r.exit_code == 0, r.output
-    return path
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return str(built_db(tmp_path_factory, "2", 6))
 
 
 def _get(url):
@@ -48,20 +38,7 @@ def test_a_bad_pattern_answers_with_the_cli_message(db):
     assert r.exit_code == 2
     want = r.stderr.strip().removeprefix(PREFIX).replace("--pattern", "pattern")
     assert "q" in want
-    port = _free_port()
-    base = f"http://127.0.0.1:{port}"
-    proc = subprocess.Popen([sys.executable, "-m", "atlas.cli", "serve", "--db", db, "--port", str(port)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.time() + 60
-        while True:
-            try:
-                if _get(base + "/-/versions.json")[0] == 200:
-                    break
-            except OSError:
-                pass
-            assert proc.poll() is None and time.time() < deadline
-            time.sleep(0.3)
+    with serving(db) as (base, proc):
         q = urllib.parse.urlencode({"pattern": BAD})
         for _ in range(3):
             status, body = _get(f"{base}/atlas/pattern.json?{q}")
@@ -73,7 +50,6 @@ def test_a_bad_pattern_answers_with_the_cli_message(db):
         # a good pattern still answers
         status, body = _get(f"{base}/atlas/pattern.json?" + urllib.parse.urlencode({"pattern": "x x / 0 x", "_shape": "array"}))
         assert status == 200 and len(json.loads(body)) > 0
-    finally:
         proc.terminate()
         out, err = proc.communicate(timeout=30)
     assert "Traceback" not in err and "user-defined function" not in err, err

@@ -9,11 +9,7 @@ from __future__ import annotations
 
 import json
 import re
-import socket
 import sqlite3
-import subprocess
-import sys
-import time
 import urllib.error
 import urllib.request
 
@@ -22,7 +18,7 @@ import sympy
 
 from atlas import units as catalogue
 from atlas.exprs import parse
-from atlas_helpers import invoke
+from atlas_helpers import invoke, serving
 
 SETS = ("published", "extended", "derived", "derived-extended")
 
@@ -132,36 +128,16 @@ def test_report_draw_design_evaluate_analyze(atlases, fresh, s, tmp_path):
     assert place["in_atlas"] and place["atlas_key"] == key
 
 
-def _free_port() -> int:
-    with socket.socket() as sk:
-        sk.bind(("127.0.0.1", 0))
-        return sk.getsockname()[1]
-
-
 def test_serve_pages_on_every_unit_set(atlases):
     pytest.importorskip("datasette")
     for s in SETS:
         db = atlases[s]
         key = _unit_keys(db, _probe_unit(s))[0]
-        port = _free_port()
-        proc = subprocess.Popen([sys.executable, "-m", "atlas.cli", "serve", "--db", db, "--port", str(port)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        try:
-            deadline = time.time() + 60
-            while True:
-                try:
-                    with urllib.request.urlopen(f"http://127.0.0.1:{port}/-/grm/{key}", timeout=30) as resp:
-                        status, body = resp.status, resp.read().decode()
-                    break
-                except urllib.error.HTTPError as e:
-                    status, body = e.code, e.read().decode(errors="replace")
-                    break
-                except OSError:
-                    assert proc.poll() is None, proc.communicate()
-                    assert time.time() < deadline
-                    time.sleep(0.3)
-            assert status == 200, (s, body[:500])
-            assert key in body and _probe_unit(s) in body
-        finally:
-            proc.terminate()
-            proc.wait(timeout=20)
+        with serving(db) as (base, _):
+            try:
+                with urllib.request.urlopen(f"{base}/-/grm/{key}", timeout=30) as resp:
+                    status, body = resp.status, resp.read().decode()
+            except urllib.error.HTTPError as e:
+                status, body = e.code, e.read().decode(errors="replace")
+        assert status == 200, (s, body[:500])
+        assert key in body and _probe_unit(s) in body

@@ -3,22 +3,18 @@ on stdout."""
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 
 import pytest
 
-from atlas_helpers import invoke
+from atlas_helpers import built_db, invoke
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
-    path = str(tmp_path_factory.mktemp("vp") / "a.sqlite")
-    r = invoke("enumerate", "--dof", "2", "--max-links", "7", "--db", path, "-q")
-    assert r.exit_code == 0, r.output
-    return path
+    return str(built_db(tmp_path_factory, "2", 7))
 
 
 def test_verify_progress_bar_on_stderr_and_quiet(db):
