@@ -80,7 +80,7 @@ def test_an_interrupted_run_records_what_it_wrote(tmp_path):
     stats = json.loads(stats)
     assert status == "interrupted"
     assert 0 < stored < 49  # some shards' GRMs (3 DOF up to 9 links: 49 in all)
-    assert stats["distinct"] == stored and stats["new"] == first == stored
+    assert stats["distinct"] == stored and stats["new"] == first == stored and stats["already_present"] == 0
     # a resumed run completes it; what the first stored is counted as already present
     r = invoke("enumerate", "--dof", "3", "--max-links", "9", "--db", db, "-q", "--format", "json")
     assert r.exit_code == 0

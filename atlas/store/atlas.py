@@ -82,13 +82,13 @@ def _covers(a: dict, b: dict) -> bool:
 
 def run_written(store: Store, run_id: int, keys: Iterable[str]) -> dict:
     """What an interrupted run left in the atlas: ``distinct``, how many of the GRMs it found
-    (``keys``) are stored, and ``new``, how many it stored first."""
+    (``keys``) are stored, ``new``, how many it stored first, and ``already_present`` the rest."""
     keys = list(keys)
     with store.session() as s:
         new = s.scalar(select(func.count()).select_from(GRMRow).where(GRMRow.run_id == run_id))
         distinct = sum(s.scalar(select(func.count()).select_from(GRMRow).where(GRMRow.key.in_(part)))
                        for part in _chunks(keys, 500))
-    return {"distinct": distinct, "new": new}
+    return {"distinct": distinct, "new": new, "already_present": distinct - new}
 
 
 def incomplete_runs(session) -> list[Run]:
