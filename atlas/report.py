@@ -337,7 +337,9 @@ def _write_files(out: Path, records, counts, title, progress, full_layout, jobs)
     if jobs > 1:
         import multiprocessing
 
-        pool = multiprocessing.get_context("fork").Pool(jobs)
+        # workers ignore Ctrl-C (a terminal sends it to them too): the main process stops them
+        pool = multiprocessing.get_context("fork").Pool(jobs, initializer=signal.signal, initargs=(signal.SIGINT, signal.SIG_IGN))
+    ok = False
     try:
         with open(out / "data.js", "w", encoding="utf-8") as data:
             data.write('window.ATLAS_DATA = {"grms": [\n')
@@ -351,10 +353,13 @@ def _write_files(out: Path, records, counts, title, progress, full_layout, jobs)
                     t[1] += bool(rec.jointed)
                     t[2] += bool(rec.jump_over_capable)
             data.write("]};\n")
+        ok = True
     finally:
-        if pool:
+        if pool and ok:
             pool.close()
             pool.join()
+        elif pool:  # interrupted: the workers' tasks are abandoned (close and join would wait for ever)
+            pool.terminate()
     if counts is None:  # the GRMs of this report, not the whole atlas (a filtered report)
         counts = [{"dof": d, "links": nl, "total": t, "disjointed": t - j, "jointed": j, "jump_over": o}
                   for (d, nl), (t, j, o) in sorted(tally.items())]

@@ -59,3 +59,30 @@ def test_ctrl_c_stops_serve_with_130(db):
     assert proc.returncode == 130, (proc.returncode, err)
     lines = err.splitlines()
     assert lines[0].startswith("grm-atlas: serving ") and lines[1:] == ["grm-atlas: interrupted"] and out == ""
+
+
+def test_ctrl_c_to_a_report_with_workers_is_130(tmp_path_factory, tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group, the report's drawing workers too:
+    they ignore it and the main process stops them (the pool's close-and-join waited for ever)."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    db = built_db(tmp_path_factory, 3, 10)
+    out = tmp_path / "site"
+    proc = subprocess.Popen([sys.executable, "-m", "atlas.cli", "report", "--out", str(out), "--db", str(db), "--jobs", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=tmp_path)
+    try:
+        deadline = time.time() + 120
+        while not any(tmp_path.glob(".site.*.part/svg/*.svg")):  # drawings are being written
+            assert proc.poll() is None and time.time() < deadline
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        out_text, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert err.endswith("grm-atlas: interrupted\n") and "Traceback" not in err and out_text == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no report, no half-written folder
