@@ -8,7 +8,9 @@ command's own).
 """
 from __future__ import annotations
 
+import errno
 import importlib
+import os
 import sys
 
 import click
@@ -57,6 +59,10 @@ def load(name: str) -> click.Command:
     return getattr(importlib.import_module(module), attr)
 
 
+class Interrupted(Exception):
+    """A KeyboardInterrupt (Ctrl-C) that ended a command: exit 130 with one line."""
+
+
 class AtlasGroup(click.Group):
     def list_commands(self, ctx):
         return sorted(set(self.commands) | set(LAZY))
@@ -84,24 +90,40 @@ class AtlasGroup(click.Group):
             with formatter.section("Commands"):
                 formatter.write_dl(rows)
 
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            # past click, which would turn it into Abort after writing an empty line to stderr
+            raise Interrupted(ctx.invoked_subcommand) from None
+
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            sys.stdout.flush()  # here, not at exit: a full disk is reported like any other error
         except click.ClickException as exc:
             click.echo(f"grm-atlas: error: {exc.format_message()}", err=True)
             sys.exit(exc.exit_code)
         except GRMError as exc:
             click.echo(f"grm-atlas: error: {exc}", err=True)
             sys.exit(2)
-        except click.Abort:
+        except (click.Abort, Interrupted) as exc:  # Ctrl-C, in any command (gears' solver included)
             cmd = sys.modules.get("atlas.cli.atlas_cmd")  # loaded only if an atlas command ran
-            if cmd is not None and cmd.interrupted_after_done():
+            other = isinstance(exc, Interrupted) and exc.args[0] != "enumerate"
+            if cmd is not None and not other and cmd.interrupted_after_done():
                 click.echo(cmd.AFTER_DONE, err=True)  # Ctrl-C in the command's last moments
             else:
-                click.echo("grm-atlas: aborted", err=True)
+                click.echo("grm-atlas: interrupted", err=True)
             sys.exit(130)
-        except BrokenPipeError:  # `grm-atlas list | head`
+        except BrokenPipeError:  # `grm-atlas list | head`: the reader has what it wanted
+            _drop_stdout()
             sys.exit(0)
+        except OSError as exc:
+            if exc.errno not in OUTPUT_ERRNOS:
+                raise
+            _drop_stdout()  # what is still buffered cannot be written either
+            click.echo(f"grm-atlas: error: cannot write the output: {exc.strerror}", err=True)
+            sys.exit(1)
         except Exception as exc:
             # a stop signal whose raise waited for a line of the project's own code (atlas_cmd's
             # _raise_for) may land here, once enumerate has returned: exit 130 as a stop does
@@ -113,6 +135,21 @@ class AtlasGroup(click.Group):
         if not standalone_mode:
             return rv
         sys.exit(rv if isinstance(rv, int) else 0)
+
+
+# errors of a write that the disk or the device refused (`> /dev/full`), not of bad input
+OUTPUT_ERRNOS = {errno.ENOSPC, errno.EIO, errno.EFBIG, errno.EDQUOT, errno.EPIPE}
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit, which would fail the
+    same way, has nothing to report."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):  # not a real file (a test's CliRunner)
+        pass
 
 
 @click.group(cls=AtlasGroup, context_settings={"help_option_names": ["-h", "--help"]})

@@ -7,8 +7,7 @@ import click
 
 from ..report import write_report
 from ..store import atlas as A
-from ..store.db import open_store
-from .atlas_cmd import count_note, db_option, filter_options, make_filters, progress_bar, quiet_option
+from .atlas_cmd import count_note, db_option, filter_options, make_filters, open_filtered, progress_bar, quiet_option
 
 
 @click.command("report")
@@ -23,17 +22,16 @@ def report_command(out, full_layout, jobs, dof, links, max_links, unit, jointed,
     """Write a self-contained HTML atlas (counts, cards loaded as you scroll, filters, pattern
     search, sorting, downloads, one anchor per GRM: index.html#KEY)."""
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
-    store = open_store(db)
-    counts = A.counts(store)
+    store = open_filtered(db, f)
     try:
-        Path(out).mkdir(parents=True, exist_ok=True)
+        Path(out).parent.mkdir(parents=True, exist_ok=True)  # the report is written beside --out first
     except OSError as exc:
         from ..model import GRMError
 
         raise GRMError(f"cannot create --out folder {out}: {exc.strerror}") from None
     recs = (A.row_to_record(r) for r in A.query(store, f))  # streamed: the atlas is never all in memory
     with progress_bar(A.count(store, f), quiet, "drawing") as bar:
-        n = write_report(Path(out), _ticking(recs, bar), counts, full_layout=full_layout, jobs=jobs)
+        n = write_report(Path(out), _ticking(recs, bar), full_layout=full_layout, jobs=jobs)
     click.echo(f"wrote {count_note(store, f, n)} to {Path(out) / 'index.html'}")
 
 

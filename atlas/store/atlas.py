@@ -7,6 +7,7 @@ import json
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from fractions import Fraction
+from functools import lru_cache
 from operator import itemgetter
 from typing import TYPE_CHECKING, Iterable, Iterator
 
@@ -79,6 +80,17 @@ def _covers(a: dict, b: dict) -> bool:
     )
 
 
+def run_written(store: Store, run_id: int, keys: Iterable[str]) -> dict:
+    """What an interrupted run left in the atlas: ``distinct``, how many of the GRMs it found
+    (``keys``) are stored, ``new``, how many it stored first, and ``already_present`` the rest."""
+    keys = list(keys)
+    with store.session() as s:
+        new = s.scalar(select(func.count()).select_from(GRMRow).where(GRMRow.run_id == run_id))
+        distinct = sum(s.scalar(select(func.count()).select_from(GRMRow).where(GRMRow.key.in_(part)))
+                       for part in _chunks(keys, 500))
+    return {"distinct": distinct, "new": new, "already_present": distinct - new}
+
+
 def incomplete_runs(session) -> list[Run]:
     """Enumerate runs marked `interrupted` or `running` that no later finished run covers (same
     unit set and jointed choice, every DOF, at least as many links): the atlas may lack part of
@@ -126,6 +138,35 @@ def sync_units(store: Store, names: Iterable[str]) -> None:
             d = u.to_json()
             s.add(UnitRow(name=nm, kind=u.kind, provenance=u.provenance, links=u.n_links,
                           graph=dumps({"thin": d["thin"], "gears": d["gears"]}), gain=dumps(d["gain"])))
+
+
+@lru_cache(maxsize=1)
+def _catalogue_names() -> frozenset:
+    """The names of atlas.units.catalogue(), read from the same package file."""
+    from importlib import resources
+
+    return frozenset(json.loads((resources.files("atlas.data") / "units.json").read_text()))
+
+
+def register_stored_units(store: Store) -> None:
+    """Make the units an atlas was built with resolvable by name (atlas.units.get): a derived unit
+    set's new units (JU-d1, ...) are not in the catalogue, and every command reading the atlas's
+    decompositions needs them. Catalogue units are left to the catalogue."""
+    cat = _catalogue_names()
+    with store.session() as s:
+        rows = [r for r in s.scalars(select(UnitRow)) if r.name not in cat]
+    if not rows:
+        return  # (without importing atlas.units, which loads pynauty: `counts` needs neither)
+    extra = []
+    for r in rows:
+        g = json.loads(r.graph)
+        source = "extended (derived)" if r.provenance == "extended" else "derived"
+        extra.append(catalogue.Unit(r.name, r.kind, source, tuple(tuple(map(str, e)) for e in g["thin"]),
+                                    tuple(tuple(map(str, e)) for e in g["gears"]), (), None))
+    try:
+        catalogue.register(extra)
+    except ValueError as exc:
+        raise GRMError(f"the atlas's {exc}") from None
 
 
 # ------------------------------------------------------------------ writing
@@ -466,7 +507,8 @@ def max_links_by_dof(store: Store) -> dict[int, int]:
         for r in s.scalars(select(Run).where(Run.command == "enumerate", Run.status == "done")):
             p = json.loads(r.params)
             for d in p.get("dofs", []):
-                if p.get("units") in ("published", "extended") and p.get("jointed") == "any":
+                # the derived sets hold every published unit (and JU-d1 ...): complete as well
+                if p.get("units") in ("published", "extended", "derived", "derived-extended") and p.get("jointed") == "any":
                     out[d] = max(out.get(d, 0), p["max_links"])
     return out
 

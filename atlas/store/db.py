@@ -200,7 +200,12 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
                     f"no atlas database at {path}: build one with `grm-atlas enumerate --dof 3 --max-links 9` "
                     f"(or name another with --db / ${ENV})"
                 )
-            if not p.parent.exists():
+            if not p.parent.is_dir():
+                # only the default's folder (db/ under the cwd) is made: a folder missing from a
+                # path given is more likely a typo than a wish for new folders
+                if p.parent.exists() or url != resolve_url(None) or os.environ.get(ENV):
+                    what = "is not a folder" if p.parent.exists() else "does not exist"
+                    raise GRMError(f"cannot create the database {path}: the folder {p.parent} {what}")
                 try:
                     p.parent.mkdir(parents=True, exist_ok=True)
                 except OSError as exc:
@@ -242,7 +247,7 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
         eng.dispose()
         raise GRMError(f"database {describe_url(url)} holds no atlas yet: run `grm-atlas enumerate` on it first")
     if version is not None and version < target and not create and not migrations.read_needs_upgrade(version):
-        return store  # only views are missing, which no command reads: a read open writes nothing
+        return _with_units(store)  # only views are missing, which no command reads: a read open writes nothing
     if version is None or version < target:
         try:
             with deferred_signals():
@@ -250,6 +255,18 @@ def open_store(db: str | None = None, create: bool = False) -> Store:
         except SQLAlchemyError as exc:
             eng.dispose()
             raise db_error(exc, url) from None
+    return _with_units(store)
+
+
+def _with_units(store: Store) -> Store:
+    """The store, its units resolvable by name (a derived unit set's JU-d1 ...)."""
+    from .atlas import register_stored_units
+
+    try:
+        register_stored_units(store)
+    except GRMError:
+        store.close()
+        raise
     return store
 
 
