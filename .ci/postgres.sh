@@ -5,9 +5,9 @@
 #   - installs the Python driver psycopg[binary] into the active Python environment,
 #   - starts a private cluster in a temporary directory, listening on 127.0.0.1 only (trust
 #     authentication for the local user 'atlas'), and stops and removes it when the shell exits,
-#   - exports ATLAS_TEST_PG_URL=postgresql+psycopg://atlas@127.0.0.1:PORT/atlas (tests/test_postgres.py
-#     creates and drops databases of its own there) and ATLAS_TEST_POSTGRES_URL=.../atlas_scratch
-#     (tests/test_store.py::test_postgresql_same_code). Without them those tests are skipped.
+#   - exports ATLAS_TEST_PG_URL=postgresql+psycopg://atlas@127.0.0.1:PORT/atlas, the one variable
+#     the PostgreSQL tests read (each creates and drops a database of its own there; see
+#     tests/atlas_helpers.py). Without it those tests are skipped.
 
 _atlas_pg_fail() {
     echo "postgres.sh: $*" >&2
@@ -48,10 +48,7 @@ _atlas_pg_main() {
         -o "-c listen_addresses=127.0.0.1 -p $port -k $ATLAS_PG_DIR -c fsync=off -c max_connections=50" start >/dev/null \
         || _atlas_pg_fail "the server did not start: $(tail -n 3 "$ATLAS_PG_DIR/log" 2>/dev/null)" || return 1
     "$bindir/createdb" -h 127.0.0.1 -p "$port" -U atlas atlas || _atlas_pg_fail "createdb atlas failed" || return 1
-    "$bindir/createdb" -h 127.0.0.1 -p "$port" -U atlas atlas_scratch || _atlas_pg_fail "createdb atlas_scratch failed" || return 1
     export ATLAS_TEST_PG_URL="postgresql+psycopg://atlas@127.0.0.1:$port/atlas"
-    # tests/test_store.py::test_postgresql_same_code wants a scratch database of its own
-    export ATLAS_TEST_POSTGRES_URL="postgresql+psycopg://atlas@127.0.0.1:$port/atlas_scratch"
     echo "postgres.sh: PostgreSQL $("$bindir/postgres" -V | awk '{print $3}') on 127.0.0.1:$port ready in $((SECONDS - t0)) s" >&2
 }
 
@@ -66,6 +63,6 @@ _atlas_pg_stop() {
 trap _atlas_pg_stop EXIT
 if ! _atlas_pg_main; then
     _atlas_pg_stop
-    unset ATLAS_TEST_PG_URL ATLAS_TEST_POSTGRES_URL
+    unset ATLAS_TEST_PG_URL
     return 1 2>/dev/null || exit 1
 fi

@@ -3,7 +3,9 @@ error checks, and atlas databases built once per test session (callers copy them
 anything). Every database lives under pytest's tmp_path_factory, never in the repo's db/."""
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import shutil
 import sqlite3
 from pathlib import Path
@@ -127,3 +129,32 @@ def _isolated(monkeypatch, tmp_path):
 def db310(tmp_path_factory):
     """An atlas of 3 DOF up to 10 links, built once per module (copy it before changing it)."""
     return built_db(tmp_path_factory, 3, 10)
+
+
+# ------------------------------------------------------------------ PostgreSQL
+
+# The one variable naming a PostgreSQL server for the tests (.ci/postgres.sh sets it); the tests
+# that need it are skipped without it.
+PG_URL = os.environ.get("ATLAS_TEST_PG_URL")
+needs_postgres = pytest.mark.skipif(not PG_URL, reason="needs a PostgreSQL server: set ATLAS_TEST_PG_URL (see .ci/postgres.sh)")
+
+
+@contextlib.contextmanager
+def pg_database(prefix: str = "atlas_test"):
+    """A fresh, empty database on the server of ATLAS_TEST_PG_URL (its URL), dropped afterwards."""
+    import uuid
+
+    import sqlalchemy
+    from sqlalchemy.engine import make_url
+
+    base = make_url(PG_URL)
+    name = f"{prefix}_{uuid.uuid4().hex[:12]}"
+    admin = sqlalchemy.create_engine(base, isolation_level="AUTOCOMMIT")
+    with admin.connect() as c:
+        c.exec_driver_sql(f'CREATE DATABASE "{name}"')
+    try:
+        yield base.set(database=name).render_as_string(hide_password=False)
+    finally:
+        with admin.connect() as c:
+            c.exec_driver_sql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        admin.dispose()

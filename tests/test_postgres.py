@@ -6,15 +6,14 @@ one and sets it). Each test works in a database of its own, created and dropped 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-import uuid
 
 import pytest
 
-PG_URL = os.environ.get("ATLAS_TEST_PG_URL")
-pytestmark = pytest.mark.skipif(not PG_URL, reason="needs a PostgreSQL server: set ATLAS_TEST_PG_URL (see .ci/postgres.sh)")
+from atlas_helpers import needs_postgres, pg_database
+
+pytestmark = needs_postgres
 
 TABLES = ["grms", "matrix_entries", "decompositions", "grm_units", "jump_overs", "units"]
 
@@ -29,20 +28,8 @@ def _cli(*args, check=True):
 @pytest.fixture
 def pg_db():
     """A fresh, empty database on the server of ATLAS_TEST_PG_URL; dropped afterwards."""
-    sqlalchemy = pytest.importorskip("sqlalchemy")
-    from sqlalchemy.engine import make_url
-
-    base = make_url(PG_URL)
-    name = f"atlas_test_{uuid.uuid4().hex[:12]}"
-    admin = sqlalchemy.create_engine(base, isolation_level="AUTOCOMMIT")
-    with admin.connect() as c:
-        c.exec_driver_sql(f'CREATE DATABASE "{name}"')
-    try:
-        yield base.set(database=name).render_as_string(hide_password=False)
-    finally:
-        with admin.connect() as c:
-            c.exec_driver_sql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-        admin.dispose()
+    with pg_database() as url:
+        yield url
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,8 @@ from atlas.store import migrations, models
 from atlas.store.db import open_store, resolve_url
 from atlas.store.models import DecompositionRow, EntryRow, GRMRow, GRMUnitRow, JumpOverRow, Meta, Run
 
-from atlas_helpers import _isolated, assert_one_line_error, built_db, copy_db, example_key, invoke, ok, sql
+from atlas_helpers import (_isolated, assert_one_line_error, built_db, copy_db, example_key, invoke, needs_postgres, ok,
+                           pg_database, sql)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -501,35 +502,23 @@ def test_read_commands_never_create_a_database(tmp_path, cmd):
 
 # ------------------------------------------------------------------ PostgreSQL through the same code
 
-PG_URL = os.environ.get("ATLAS_TEST_POSTGRES_URL")
-
-
-@pytest.mark.skipif(not PG_URL, reason="set ATLAS_TEST_POSTGRES_URL=postgresql+psycopg://... to an empty scratch database")
+@needs_postgres
 def test_postgresql_same_code(tmp_path_factory):
-    from sqlalchemy import create_engine
-
-    eng = create_engine(PG_URL)
-    models.Base.metadata.drop_all(eng)
-    eng.dispose()
-    try:
-        ok("enumerate", "--dof", "2", "--max-links", "7", "--quiet", "--db", PG_URL)
-        r = ok("enumerate", "--dof", "2", "--max-links", "7", "--db", PG_URL, "--format", "json")
+    with pg_database("atlas_store") as url:
+        ok("enumerate", "--dof", "2", "--max-links", "7", "--quiet", "--db", url)
+        r = ok("enumerate", "--dof", "2", "--max-links", "7", "--db", url, "--format", "json")
         assert json.loads(r.stdout)["new"] == 0
         sl = built_db(tmp_path_factory, 2, 7)
-        assert ok("export", "--db", PG_URL).stdout == ok("export", "--db", sl).stdout
-        assert ok("counts", "--db", PG_URL).stdout == ok("counts", "--db", sl).stdout
+        assert ok("export", "--db", url).stdout == ok("export", "--db", sl).stdout
+        assert ok("counts", "--db", url).stdout == ok("counts", "--db", sl).stdout
         for args in (["--unit", "TU-2"], ["--pattern", "x x / 0 x"], ["--links", "6", "--limit", "3"]):
-            assert ok("list", "--db", PG_URL, *args).stdout == ok("list", "--db", sl, *args).stdout
-        ok("verify", "--db", PG_URL, "--quiet")
-        store = open_store(PG_URL)
+            assert ok("list", "--db", url, *args).stdout == ok("list", "--db", sl, *args).stdout
+        ok("verify", "--db", url, "--quiet")
+        store = open_store(url)
         with store.session() as s:
             assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION)
             assert [r.status for r in s.scalars(select(Run))] == ["done", "done"]
         store.close()
-    finally:
-        eng = create_engine(PG_URL)
-        models.Base.metadata.drop_all(eng)
-        eng.dispose()
 
 
 # ------------------------------------------------------------------ bulk writes, signals, lock waits

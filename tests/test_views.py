@@ -5,9 +5,7 @@ On PostgreSQL too when ATLAS_TEST_PG_URL names a server (see .ci/postgres.sh).""
 from __future__ import annotations
 
 import json
-import os
 import sqlite3
-import uuid
 from pathlib import Path
 
 import pytest
@@ -17,6 +15,7 @@ from sqlalchemy import inspect, text
 from atlas.cli import cli
 from atlas.store import atlas as A
 from atlas.store.db import open_store
+from atlas_helpers import needs_postgres, pg_database
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -112,31 +111,15 @@ def test_migration_from_version_1(atlas9, tmp_path):
     assert [r.to_json() for r in _records(str(v1))] == [r.to_json() for r in recs]
 
 
-PG_URL = os.environ.get("ATLAS_TEST_PG_URL")
-
-
-@pytest.mark.skipif(not PG_URL, reason="needs a PostgreSQL server: set ATLAS_TEST_PG_URL (see .ci/postgres.sh)")
+@needs_postgres
 def test_views_on_postgresql(atlas9):
-    import sqlalchemy
-    from sqlalchemy.engine import make_url
-
-    base = make_url(PG_URL)
-    name = f"atlas_views_{uuid.uuid4().hex[:10]}"
-    admin = sqlalchemy.create_engine(base, isolation_level="AUTOCOMMIT")
-    with admin.connect() as c:
-        c.exec_driver_sql(f'CREATE DATABASE "{name}"')
-    url = base.set(database=name).render_as_string(hide_password=False)
-    try:
+    with pg_database("atlas_views") as url:
         recs = _records(atlas9)
         store = open_store(url, create=True)
         A.add_records(store, recs)
         with store.engine.connect() as conn:
             check_views(conn, recs)
         store.close()
-    finally:
-        with admin.connect() as c:
-            c.exec_driver_sql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-        admin.dispose()
 
 
 def test_example_sql_of_browse_md_runs(atlas9):
