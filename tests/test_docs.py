@@ -192,6 +192,111 @@ def test_readme_documentation_section_lists_the_pages():
         assert f"]({page})" in sec, page
 
 
+README_MAX_LINES = 320  # the README is for users: about 300 lines, figures in docs/PERFORMANCE.md
+# Development history in a document: work periods, history sections, issue numbers.
+HISTORY = re.compile(r"\bsessions? \d|\(history\)|\bissues? \d", re.I)
+
+
+def test_readme_is_short():
+    lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
+    assert 200 < len(lines) <= README_MAX_LINES, len(lines)
+
+
+@pytest.mark.parametrize("path", _markdown_files(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_docs_tell_no_development_history(path):
+    text = path.read_text(encoding="utf-8")
+    found = [(n, line.strip()) for n, line in enumerate(text.splitlines(), 1) if HISTORY.search(line)]
+    assert not found, f"{path.relative_to(ROOT)} tells development history (the git log's job): {found}"
+
+
+def test_history_check_catches_what_it_should():
+    assert all(HISTORY.search(t) for t in ("in session 8", "Sessions 4 to 6", "### Targets (history)", "issue 12's"))
+    assert not any(HISTORY.search(t) for t in ("the session rolls back", "an issue with 3 DOF", "9 sessions"))
+
+
+def test_readme_names_the_docs_pages():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    for page in sorted(DOCS.glob("*.md")):
+        assert f"](docs/{page.name})" in text, page.name
+    assert "](docs/PERFORMANCE.md)" in text.split("## Performance", 1)[1].split("\n## ", 1)[0]
+
+
+def test_readme_test_command_is_what_ci_runs():
+    """The README's second command is .ci/run's last line, byte for byte; the README says what
+    .ci/run adds (Chromium, its driver and fonts, PostgreSQL) and names the tests that need them."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = readme.split("```bash\n", 1)[1].split("```", 1)[0].splitlines()
+    assert len(block) == 2 and block[0].startswith("pip install -e . && grm-atlas enumerate")
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()
+    assert ci[-1] == block[1] == "pip install -e '.[test]' && python -m pytest"
+    intro = " ".join(readme.split("```", 2)[2].split("\n## ", 1)[0].split())
+    for word in ("chromium", "chromium-driver", "fonts-dejavu-extra", ".ci/postgres.sh", "ATLAS_TEST_PG_URL",
+                 "tests/test_postgres.py", "test_views_on_postgresql", "test_postgresql_same_code",
+                 "test_report_in_headless_chromium", "test_serve_in_headless_chromium"):
+        assert word in intro, word
+        if word.startswith("chromium") or word.startswith("fonts"):
+            assert word in " ".join(ci)
+
+
+def test_one_postgresql_variable():
+    """One environment variable names the tests' PostgreSQL server, in code, tests, CI and docs."""
+    import atlas_helpers
+
+    names = set()
+    files = [*ROOT.glob("*.md"), *(ROOT / ".ci").iterdir(), *(ROOT / "db").glob("*.md"), *DOCS.glob("*.md"),
+             *(ROOT / "tests").glob("*.py"), *(ROOT / "atlas").rglob("*.py"), *(ROOT / "scripts").glob("*.py")]
+    for f in files:
+        names |= set(re.findall(r"ATLAS_TEST_\w*_URL", f.read_text(encoding="utf-8")))
+    assert names == {"ATLAS_TEST_PG_URL"}
+    assert atlas_helpers.needs_postgres.kwargs["reason"].endswith("set ATLAS_TEST_PG_URL (see .ci/postgres.sh)")
+
+
+def test_readme_command_table_lists_every_unit_set():
+    import click
+
+    from atlas.cli import cli as group
+
+    enum = group.get_command(click.Context(group), "enumerate")
+    [units] = [p for p in enum.params if "--units" in p.opts]
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    row = next(line for line in readme.splitlines() if line.startswith("| `grm-atlas enumerate "))
+    assert "[--units " + "\\|".join(units.type.choices) + "]" in row
+
+
+def _readme_counts_rows():
+    text = (ROOT / "README.md").read_text(encoding="utf-8").split("\n## Counts", 1)[1].split("\n## ", 1)[0]
+    lines = [line for line in text.splitlines() if line.startswith("|")]
+    assert lines[1].startswith("|---")
+    return lines[0], {tuple(line.strip("| ").split(" | ")[:2]): line for line in lines[2:]}
+
+
+def test_readme_counts_table_is_what_the_script_and_counts_print(small_atlas):
+    """The README's counts table is scripts/counts_table.py's output (header and rows, checked on
+    the sizes of a small atlas); its columns other than the 2+ jointed one are `grm-atlas counts`'."""
+    import subprocess
+    import sys
+
+    db, _ = small_atlas
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "counts_table.py"), "--db", str(db)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    out = [line for line in p.stdout.splitlines() if line.startswith("|")]
+    header, rows = _readme_counts_rows()
+    assert out[0] == header
+    script_rows = [line for line in out[2:] if not line.startswith("| all ")]
+    assert len(script_rows) == 12  # 1-3 DOF up to 9 links
+    for line in script_rows:
+        assert rows[tuple(line.strip("| ").split(" | ")[:2])] == line
+    counts = json.loads(ok("counts", "--db", db, "--format", "json").stdout)
+    cols = header.strip("| ").split(" | ")
+    assert [c for c in counts[0] if c not in ("dof", "links")] == ["total", "disjointed", "jointed", "jump_over"]
+    for r in counts:
+        cells = rows[(str(r["dof"]), str(r["links"]))].strip("| ").split(" | ")
+        got = dict(zip(cols, cells))
+        assert [int(got[c]) for c in ("total", "disjointed", "jointed", "jump-over capable")] == \
+            [r["total"], r["disjointed"], r["jointed"], r["jump_over"]]
+
+
 def test_db_readme_names_the_runs_columns_as_they_are():
     from atlas.store.models import Run
 
