@@ -90,7 +90,7 @@ def parse_dof(text: str) -> tuple[int, ...]:
 
 def unit_names(unit_set: str, kind: str) -> list[str]:
     if unit_set.startswith("derived"):
-        from .derive import derived_catalogue  # optional stage (issue 9)
+        from .derive import derived_catalogue  # only for --units derived*: derive imports sympy
 
         us = [u for u in derived_catalogue(extended=unit_set.endswith("extended")) if u.kind == kind]
         catalogue.register(us)
@@ -797,7 +797,7 @@ class PackedRecord:
     """A record as the store writes it: its JSON values already as text (atlas.jsontext), and
     what the store derives from them. A worker sends these to the main process: strings pickle
     at the speed of a copy, where a record's dicts and lists cost more to pickle and unpickle
-    than to compute (issue 12, --jobs 2)."""
+    than to compute (with --jobs 2)."""
 
     key: str
     dof: int

@@ -1,8 +1,8 @@
 #!/usr/bin/env python
-"""Benchmarks of issue 8, measured in one run on this machine; prints tables and, as the last
+"""The enumerator's benchmarks, measured in one run on this machine; prints tables and, as the last
 line of stdout, one JSON object with every figure.
 
-    python scripts/bench.py            # the full run (about 20 minutes on 2 cores)
+    python scripts/bench.py            # the full run (about half an hour on 2 cores)
     python scripts/bench.py --quick    # a reduced run (under a minute), e.g. as a smoke test
 
 What is measured:
@@ -28,27 +28,27 @@ What is measured:
    two exports compared byte for byte; and in the same rounds two independent ``--jobs 1`` runs at
    once, the machine's ceiling for two processes (2 x alone / at once; both vCPUs busy slow each
    other down here), with the share of it that ``--jobs 2`` reaches.
-6. split (issue 12): the library path in a child process (``enumerate_grms`` then
+6. split: the library path in a child process (``enumerate_grms`` then
    ``store.add_records`` into SQLite) on one case, CPU seconds per stage: generation (the candidate
    walk, item lists, shard partition), checks (compose, validate, unit-by-unit against Tsai
    modulo a prime), key (pynauty), symbolic (A renamed from the cached item columns, text,
    decompositions), jump-over, merge, writes; and the interpreter's imports.
-8. start-up (issue 14, ``scripts/bench_startup.py``): median seconds of ``grm-atlas --help`` and
+8. start-up (``scripts/bench_startup.py``): median seconds of ``grm-atlas --help`` and
    ``counts`` on an empty atlas against ``python -c pass`` and the old eager imports, and the
    ``--help`` of the baseline commit's tree.
 9. writes (``scripts/bench_store.py``): the SQLite writes' share of an in-process ``enumerate``
    (compute, then ``add_records``), CPU seconds.
-7. before/after (issue 12): the same ``enumerate`` cases with the code of --baseline-commit
+7. before/after: the same ``enumerate`` cases with the code of --baseline-commit
    (default 3481a76, extracted with ``git archive`` into a temporary folder and put first on
    PYTHONPATH), in the same run: GRMs per CPU second of both, and whether the exports are
    byte-identical.
-10. reference (issue 12's two figures against one host): the issue measured the baseline commit
+10. reference (the target's two figures against one host): the baseline commit was measured
    at "about 250 GRMs per CPU second" (3 DOF up to 12 links, 2,830 GRMs in about 11.3 CPU s) and
-   asks for 1,500 at 3 DOF up to 13 links: 6x. The largest 3-DOF throughput case of this code and
+   the target is 1,500 at 3 DOF up to 13 links: 6x. The largest 3-DOF throughput case of this code and
    the baseline commit's 3:12 run in alternation, --repeat rounds, best of each by CPU s; the
    ratio of their GRMs per CPU s is what this host's speed cancels from, and ``host_factor`` (the
-   baseline's CPU s over the issue's 11.3) says how much slower this host is than on the day the
-   issue was filed. The throughput line is given both ways: as measured, and as this ratio
+   baseline's CPU s over that 11.3) says how much slower this host is than when the baseline
+   was rated. The throughput line is given both ways: as measured, and as this ratio
    against 6x (the same as the measured rate times the host factor against 1,500).
 """
 from __future__ import annotations
@@ -68,10 +68,10 @@ from pathlib import Path
 TARGETS = {
     "unitwise_vs_tsai": 100.0,  # x faster per GRM
     "key_vs_vf2_at_5000": 20.0,  # x faster, and growing with the candidates
-    "grms_per_s_per_core_3dof": 1500.0,  # issue 12: end to end into SQLite, 3 DOF up to 13 links
-    "jobs2_speedup": 1.8,  # issue 12: on 3 DOF up to 14 links
+    "grms_per_s_per_core_3dof": 1500.0,  # end to end into SQLite, 3 DOF up to 13 links
+    "jobs2_speedup": 1.8,  # on 3 DOF up to 14 links
 }
-# issue 12's baseline as it measured it: 3481a76, 3 DOF up to 12 links, 2,830 GRMs in ~11.3 CPU s
+# the baseline as the target was set against it: 3481a76, 3 DOF up to 12 links, 2,830 GRMs in ~11.3 CPU s
 ISSUE_REFERENCE = {"commit": "3481a76", "case": "3:12", "grms": 2830, "cpu_s": 11.3}
 
 FULL = dict(

@@ -8,7 +8,7 @@ the same records into a fresh SQLite file, in one process and one run (a ratio, 
 (atlas.enumerate.run_shard over tasks_for), keeping each shard's records, then writes them shard by
 shard, each sorted by key, with atlas.store.atlas.add_records into a new SQLite file, between
 start_run/sync_units and finish_run as the command does. It reports both times (wall and CPU) and
-the writes' share of the whole, ``write / (compute + write)``; issue 12 asks for at most 20%.
+the writes' share of the whole, ``write / (compute + write)``; the target is at most 20%.
 """
 from __future__ import annotations
 

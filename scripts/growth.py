@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Growth of the enumeration with the number of links, for the 5- and 6-DOF estimates (issue 12).
+"""Growth of the enumeration with the number of links, for the 5- and 6-DOF estimates.
 
     python scripts/growth.py [--dof 5,6] [--from 16] [--to 21] [--budget 600]
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Measure the HTML report at scale (issue 15): build an atlas (default 3 DOF up to 12 links, 2,830
+"""Measure the HTML report at scale: build an atlas (default 3 DOF up to 12 links, 2,830
 GRMs) in a temporary folder, run `grm-atlas report` on it in a child process and measure its wall
 time, CPU time, peak RSS (of the child, with the interpreter and imports) and the size of what it
 writes; then open the page in headless Chromium and measure the time to the load event, the time
@@ -8,7 +8,7 @@ many GRMs as `grm-atlas list --pattern` for three patterns.
 
     python scripts/report_bench.py [--dof 3] [--max-links 12] [--jobs J] [--keep DIR]
 
-Prints a table and one JSON line with every figure. The targets of issue 15 are: at most 60 s and
+Prints a table and one JSON line with every figure. The targets are: at most 60 s and
 60 MB for 3 DOF up to 12 links, page open in under 3 s, no console errors, equal counts. The
 baseline run of the same process (`grm-atlas counts` on the same atlas) is printed too, so that
 the report's own cost can be told from the interpreter's start-up."""

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Screenshots of the two ways to browse the atlas, for the README (issue 15).
+"""Screenshots of the two ways to browse the atlas, for the README and docs/BROWSE.md.
 
     python scripts/screenshots.py [OUTDIR]     # default: docs/figures/ of this repository
 

@@ -1,4 +1,4 @@
-"""Issue 6: `grm-atlas analyze` on any user graph (docs/THEORY.md sections 1-7).
+"""`grm-atlas analyze` on any user graph (docs/THEORY.md sections 1-7).
 
 1. The paper's GRMs (fig1.json, fig3.json) are decomposed and evaluated as Sections 4.4 and 5 say.
 2. Every GRM of the 3-DOF atlas up to 10 links, exported and disguised (links renumbered, axes

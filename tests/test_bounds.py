@@ -1,4 +1,4 @@
-"""Bounded numbers (issue 14, item 3): every number read from text -- ratios, torques, integer
+"""Bounded numbers: every number read from text -- ratios, torques, integer
 options, patterns, JSON link ids, expression literals -- is checked on its text before anything
 is converted. Huge values are one line on stderr, exit 2, at once (each CLI case also asserts a
 generous 10 s bound, to catch a hang such as Fraction('1e999999999'))."""

@@ -1,4 +1,4 @@
-"""One output grammar (issue 14, items 4, 6 and 7): every record command prints the same columns
+"""One output grammar: every record command prints the same columns
 in table, json, jsonl, csv and tsv, booleans true/false, --fields chooses columns, a list cut by a
 limit says "N of M", messages number joints and inputs from 1, and the group loads commands
 lazily (--help imports neither sympy nor networkx nor SQLAlchemy)."""

@@ -1,4 +1,4 @@
-"""Jump-over in the atlas and design by pattern (issue 5)."""
+"""Jump-over in the atlas and design by pattern."""
 import json
 from fractions import Fraction
 

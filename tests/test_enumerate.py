@@ -146,7 +146,7 @@ def test_extended_units_add_grms():
 
 
 def test_atlas_on_derived_units():
-    """Issue 9: the atlas can be built on the unit set derived from the rules; it contains the
+    """The atlas can be built on the unit set derived from the rules; it contains the
     published atlas and adds the GRMs of the derived jointed unit JU-d1."""
     pub = {r.key for r in enumerate_grms(3, 9)}
     der = enumerate_grms(3, 9, units="derived")

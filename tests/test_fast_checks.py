@@ -1,4 +1,4 @@
-"""The per-candidate fast paths (issue 12) against their slow, independent counterparts, on every
+"""The per-candidate fast paths against their slow, independent counterparts, on every
 candidate of small atlases: compose from cached item templates against placing every unit with
 the builder, in any order of the items; Tsai modulo p (sparse elimination) and unit-by-unit
 modulo p (positional gear values) against exact rational arithmetic; the nauty graph built in one

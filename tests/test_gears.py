@@ -1,4 +1,4 @@
-"""Gear-train design (issue 13): `grm-atlas gears`. Every returned design is re-checked here
+"""Gear-train design: `grm-atlas gears`. Every returned design is re-checked here
 independently of atlas.gears: the structure matrix through `grm-atlas evaluate`, the gear rules
 from the canonical graph (atlas.canonical) and the design's own numbers."""
 import json

@@ -1,4 +1,4 @@
-"""The candidate stream (issue 12): what generation cuts is what composing would reject, the
+"""The candidate stream: what generation cuts is what composing would reject, the
 counts add up to every multiset, and the shard parts partition the stream exactly."""
 from __future__ import annotations
 

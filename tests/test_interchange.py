@@ -1,4 +1,4 @@
-"""Interchange (issue 15): export --format graphml|gml|dot|graph6. The GraphML of the paper's
+"""Interchange: export --format graphml|gml|dot|graph6. The GraphML of the paper's
 Fig. 3 GRM reads back with networkx into a graph isomorphic to the stored one, roles, edge kinds,
 axes and ratio symbols included; GML reads back too; DOT and graph6 are checked line by line."""
 import json

@@ -1,4 +1,4 @@
-"""SIGINT and SIGTERM at random moments of `enumerate` (issue 14): every interrupted run exits 130
+"""SIGINT and SIGTERM at random moments of `enumerate`: every interrupted run exits 130
 within 2 s, is marked `interrupted`, leaves only whole GRMs, and the atlas then verifies and a
 resumed run gives the export of an uninterrupted one.
 

@@ -1,4 +1,4 @@
-"""The atlas on PostgreSQL (issue 8): the same commands, the same export as SQLite, and several
+"""The atlas on PostgreSQL: the same commands, the same export as SQLite, and several
 `enumerate` processes writing to one database at once.
 
 Needs a server: skipped unless ATLAS_TEST_PG_URL is set (`. .ci/postgres.sh` starts a throwaway

@@ -1,4 +1,4 @@
-"""The HTML atlas (issues 7 and 15): written from a 3-DOF atlas up to 10 links, opened in headless
+"""The HTML atlas: written from a 3-DOF atlas up to 10 links, opened in headless
 Chromium (Debian's package, installed by .ci/run): no console errors, cards loaded in batches as
 the page scrolls, filters, the pattern search against `list --pattern`, sorting, one anchor per
 GRM, downloads of the shown rows, brackets that stretch to the matrix; a screenshot is checked."""

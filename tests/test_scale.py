@@ -1,4 +1,4 @@
-"""Scale-out (issue 8): the same atlas from local processes, shards of any count and a Dask
+"""Scale-out: the same atlas from local processes, shards of any count and a Dask
 cluster, through the library and through the CLI (`enumerate` then `export`, byte for byte)."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`grm-atlas serve` (issue 15): Datasette on a 3-DOF atlas up to 9 links, started on a free port
+"""`grm-atlas serve`: Datasette on a 3-DOF atlas up to 9 links, started on a free port
 of 127.0.0.1 in a subprocess. Over HTTP: the views, facets, canned queries (pattern with the CLI's
 semantics, unit, jump-over by size), a GRM's page, SVG and JSON, writes refused and the file
 unchanged. In headless Chromium: the atlas table, a facet, a GRM's page with its matrix and

@@ -1,4 +1,4 @@
-"""`verify` re-derives everything stored (issue 14 item 5): a clean atlas passes, and each kind of
+"""`verify` re-derives everything stored: a clean atlas passes, and each kind of
 damage is caught and named (which GRM, which entry as "joint r, input i", which decomposition,
 which run), with exit 1. `counts`, `list` and `verify` warn on stderr about an interrupted or
 running run that no later finished run covers."""

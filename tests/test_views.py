@@ -1,4 +1,4 @@
-"""Schema version 2 (issue 15): the SQL views atlas_grms (one row per GRM, its matrix as JSON) and
+"""Schema version 2: the SQL views atlas_grms (one row per GRM, its matrix as JSON) and
 atlas_jump_overs (one row per jump-over condition, with joint, input and input column), the
 migration from version 1, and read opens that do not migrate (a read-only atlas stays untouched).
 On PostgreSQL too when ATLAS_TEST_PG_URL names a server (see .ci/postgres.sh)."""
