@@ -3,28 +3,13 @@ from __future__ import annotations
 
 import click
 
-from ..analysis import analyse_grm, pretty_matrix
+from ..analysis import pretty_matrix
+from ..api import analyze
 from ..model import example_names, load_example
 from .common import emit_json, format_option, read_grm
 
 
 SAME_PATTERN_LIMIT = 200  # keys listed in the JSON report; the count is of all of them
-
-
-def atlas_place(rep: dict, db: str) -> dict:
-    """Whether the GRM is in the atlas, and the atlas GRMs with the same pattern (the first
-    SAME_PATTERN_LIMIT keys, and how many there are)."""
-    from ..pattern import parse_pattern
-    from ..store import atlas as A
-    from ..store.db import open_store
-
-    store = open_store(db)
-    rec = A.find_key(store, rep["key"])
-    f = A.Filters(dof=(rep["dof"],), pattern=parse_pattern(rep["pattern"]), limit=SAME_PATTERN_LIMIT)
-    same = [r.key for r in A.query(store, f)]
-    total = len(same) if len(same) < SAME_PATTERN_LIMIT else A.count(store, f)
-    return {"in_atlas": rec is not None, "atlas_key": rec.key if rec else None, "same_pattern": same,
-            "same_pattern_total": total}
 
 
 @click.command("analyze")
@@ -43,9 +28,7 @@ def analyze_command(file, example, db, published_only, fmt):
         raise click.UsageError("give a FILE or --example NAME, not both")
     grm = load_example(example) if example else read_grm(file)
     file = file or example
-    rep = analyse_grm(grm, extended=not published_only)
-    if db is not None:
-        rep["atlas"] = atlas_place(rep, db)
+    rep = analyze(grm, extended=not published_only, db=db, same_pattern_limit=SAME_PATTERN_LIMIT).to_json()
     if fmt == "json":
         emit_json(rep)
         return

@@ -13,13 +13,12 @@ from .common import MAX_LIMIT, bounded, emit_json
 from .output import Column, Schema, field, fields_option, format_option, n_of_m, write_records
 
 from ..lazy import lazy_attr, lazy_module
-from ..runtime import fewer_collections, freeze_long_lived
+from ..runtime import fewer_collections
 from ..store.signals import _restore_in_child
 
 # The store (SQLAlchemy) is imported when first used: enumerate starts its workers before that
 A = lazy_module("atlas.store.atlas")
 open_store = lazy_attr("atlas.store.db", "open_store")
-describe_url = lazy_attr("atlas.store.db", "describe_url")
 
 # The heavy modules (sympy, networkx, the enumerator) are imported inside the commands that use
 # them, so that `grm-atlas counts` loads the store only (atlas.cli.main loads commands lazily).
@@ -59,21 +58,10 @@ def filter_options(f):
 
 
 def make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit):
-    """The store's Filters of the filter options (atlas.store.atlas.Filters)."""
-    from ..enumerate import parse_dof
-    from ..pattern import parse_pattern
-    from ..store import atlas as A
+    """The store's Filters of the filter options (atlas.api.filters)."""
+    from ..api import filters
 
-    # `is not None`: an empty value given on the command line is an error, not "no filter"
-    dofs = parse_dof(dof) if dof is not None else None
-    pat = parse_pattern(pattern) if pattern is not None else None
-    if pat is not None and dofs and pat.dof not in dofs:
-        raise GRMError(f"--pattern has {pat.dof} rows but --dof is {dof}")
-    if unit is not None:
-        from .. import units as catalogue
-
-        catalogue.get(unit)  # unknown unit name: a clear error
-    return A.Filters(dofs, links, max_links, unit, jointed, jump_over, pat, limit)
+    return filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
 
 
 class NullBar:
@@ -423,7 +411,8 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 
     SIGINT (Ctrl-C) and SIGTERM end it within about 2 s with exit status 130 and the run marked
     interrupted; every transaction is whole, and running the same command again completes it."""
-    from ..enumerate import Params, Stats, merge, parse_dof, start_parts, tasks_for, unit_names
+    from ..api import Enumeration
+    from ..enumerate import Params, parse_dof
 
     params = Params(parse_dof(dof), max_links, unit_set, jointed)
     global _MAIN_PID
@@ -434,65 +423,20 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
     # installed before the database is opened: from here on a signal always ends in exit 130
     old_term = _set_signal(signal.SIGTERM, _on_term)
     old_int = _set_signal(signal.SIGINT, _on_int)
-    store = run_id = parts = None
-    stats = Stats()
-    keys: dict[str, tuple[int, int]] = {}
-    t0 = time.perf_counter()
-    status = "failed"
+    run = Enumeration(params, jobs, shards, scheduler, db)
     try:
         # the workers fork inside: they inherit its frozen heap, and their shards run nested in it
         with fewer_collections():
-            names = []
-            for k in ("IU", "TU", "JU"):
-                names += unit_names(unit_set, k)
-            # workers send the store's rows as text (PackedRecord); --jointed only merges records first
-            tasks = tasks_for(params, jobs, shards, pack=params.jointed != "only")
-            # local workers start first: the store's import and set-up (~0.3 s) overlap their work
-            parts = start_parts(tasks, jobs, scheduler)
-            store = open_store(db, create=True)
-            report = A.WriteReport()
-            run_id = A.start_run(store, "enumerate", params.to_json())
-            A.sync_units(store, names)
-            freeze_long_lived()  # the store's modules, imported inside fewer_collections
-            with progress_bar(len(tasks), quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
-                held = []
-                for recs, st in parts:
-                    stats.merge(st)
-                    if params.jointed == "only":
-                        # a key is jointed only if no shard found an all-disjointed composition of it:
-                        # written once every shard is in
-                        held.append(recs)
-                    else:
-                        for r in recs.values():
-                            keys.setdefault(r.key, (r.dof, r.links))
-                        A.add_records(store, sorted(recs.values(), key=lambda r: r.key), run_id, report)
+            run.start()
+            with progress_bar(run.total, quiet, f"enumerating {dof} DOF, <= {max_links} links") as bar:
+                for _ in run.shards():
                     bar.update(1)
                     _check_stop()
-        if held:
-            recs_all, _ = merge((r, Stats(disjointed_keys=stats.disjointed_keys)) for r in held)
-            for r in recs_all:
-                keys.setdefault(r.key, (r.dof, r.links))
-            A.add_records(store, recs_all, run_id, report)
+        run.write_held()
         _check_stop()
-        elapsed = time.perf_counter() - t0
-        found = stats.candidates - stats.invalid_singular - stats.invalid_repeated_input
-        summary = {
-            "database": describe_url(store.url),
-            "params": params.to_json(),
-            "candidates": stats.candidates,
-            "invalid_singular": stats.invalid_singular,
-            "invalid_repeated_input": stats.invalid_repeated_input,
-            "cut_repeated_input": stats.cut_repeated_input,
-            "cut_singular": stats.cut_singular,
-            "duplicates_removed": found - len(keys),
-            "distinct": len(keys),
-            "new": report.new,
-            "already_present": len(keys) - report.new,
-            "seconds": round(elapsed, 3),
-        }
-        A.finish_run(store, run_id, "done", summary)
-        status = "done"
-        _DONE.append(run_id)
+        summary = run.finish()
+        _DONE.append(run.run_id)
+        elapsed = run.elapsed
         if fmt == "json":
             emit_json(summary)
         else:
@@ -505,18 +449,18 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
                 f"in {elapsed:.1f} s -> {summary['database']}"
             )
     except (KeyboardInterrupt, _Terminated):
-        _end_interrupted(store, run_id, stats, parts, status == "done")
+        _end_interrupted(run.store, run.run_id, run.stats, run.parts, run.status == "done")
     finally:
         try:
-            if status == "failed" and parts is not None:
-                parts.close()  # workers started before an error (e.g. a database that cannot be opened)
+            if run.status == "failed" and run.parts is not None:
+                run.parts.close()  # workers started before an error (e.g. a database that cannot be opened)
             if not _STOP:  # after a stop signal they stay ignored until the process has exited
-                if status == "failed" and run_id is not None:
+                if run.status == "failed" and run.run_id is not None:
                     try:
-                        A.finish_run(store, run_id, "failed", None, timeout=5.0)
+                        A.finish_run(run.store, run.run_id, "failed", None, timeout=5.0)
                     except Exception:
                         pass
-                if status == "done" and _owns_process():
+                if run.status == "done" and _owns_process():
                     # the process ends next: a signal from here on finds the run complete (with
                     # the old handlers back, a Ctrl-C now would end as an unexplained "aborted")
                     _set_signal(signal.SIGTERM, _after_done)
@@ -525,7 +469,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
                     _set_signal(signal.SIGTERM, old_term)
                     _set_signal(signal.SIGINT, old_int)
         except (KeyboardInterrupt, _Terminated):  # a stop signal while this block ran
-            _end_interrupted(store, run_id, stats, parts, status == "done")
+            _end_interrupted(run.store, run.run_id, run.stats, run.parts, run.status == "done")
 
 
 # ------------------------------------------------------------------ counts
@@ -540,12 +484,11 @@ COUNTS = Schema([field(c) for c in ("dof", "links") + COUNT_SUMS])
 @fields_option(COUNTS)
 def counts_command(db, fmt, fields):
     """Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over)."""
-    from ..store import atlas as A
-    from ..store.db import open_store
+    from ..api import open_atlas
 
-    store = open_store(db)
-    warn_incomplete(store)
-    rows = A.counts(store)
+    atlas = open_atlas(db)
+    warn_incomplete(atlas.store)
+    rows = atlas.counts()
     cols = COUNTS.select(fields)
     write_records(rows, cols, fmt, footer=counts_footer(rows, [c.name for c in cols]))
 
@@ -590,15 +533,14 @@ def count_note(store, f, shown: int, noun: str = "GRMs") -> str:
 @fields_option(LIST)
 def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit, db, fmt, fields):
     """List GRMs of the atlas that pass the filters."""
-    from ..store import atlas as A
-    from ..store.db import open_store
+    from ..api import open_atlas
 
     f = make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit)
     cols = LIST.select(fields)
-    store = open_store(db)
-    warn_incomplete(store)
-    n = write_records((A.row_to_record(r) for r in A.query(store, f)), cols, fmt)
-    click.echo(count_note(store, f, n), err=True)
+    atlas = open_atlas(db)
+    warn_incomplete(atlas.store)
+    n = write_records((g.record for g in atlas.query(f)), cols, fmt)
+    click.echo(count_note(atlas.store, f, n), err=True)
 
 
 def export_object(rec) -> dict:
@@ -671,11 +613,9 @@ def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def show_command(key, db, fmt):
     """One GRM by key (a unique prefix is enough): graph, decompositions, A (and LaTeX), jump-over."""
-    from ..store import atlas as A
-    from ..store.db import open_store
+    from ..api import open_atlas
 
-    store = open_store(db)
-    rec = A.by_prefix(store, key)
+    rec = open_atlas(db)[key].record
     if fmt == "json":
         obj = export_object(rec)
         obj["latex"] = latex_matrix(rec.structure_matrix)

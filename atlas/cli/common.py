@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import click
 
-from ..model import GRM, GRMError
+from ..api import read_grm  # noqa: F401 (the commands read GRM files through the API)
 
 
 class Bounded(click.IntRange):
@@ -39,26 +38,3 @@ def format_option(choices=("text", "json"), default=None):
 
 def emit_json(obj) -> None:
     click.echo(json.dumps(obj, indent=2, sort_keys=False, ensure_ascii=False))
-
-
-def read_grm(path: str) -> GRM:
-    """A GRM from a JSON file, or from stdin when path is '-'."""
-    if path == "-":
-        text = sys.stdin.read()
-        source = "stdin"
-    else:
-        try:
-            with open(path, encoding="utf-8") as fh:
-                text = fh.read(10_000_001)
-        except FileNotFoundError:
-            raise GRMError(f"no such file: {path}") from None
-        except IsADirectoryError:
-            raise GRMError(f"{path} is a directory, not a GRM JSON file") from None
-        except UnicodeDecodeError:
-            raise GRMError(f"{path} is not UTF-8 text") from None
-        except OSError as exc:
-            raise GRMError(f"cannot read {path}: {exc.strerror}") from None
-        source = path
-    if len(text) > 10_000_000:
-        raise GRMError(f"{source}: more than 10 MB; not a GRM this tool analyses")
-    return GRM.from_text(text, source=source)

@@ -35,30 +35,15 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
 
     --format text (the default) prints each match with its conditions and decompositions; the
     record formats print one row per match (the count line goes to stderr)."""
-    from ..design import design
+    from ..api import design
     from ..pattern import parse_pattern
-    from ..store import atlas as A
-    from ..store.db import open_store
 
     pat = parse_pattern(pattern, dof)
     cols = DESIGN.select(fields) if fmt != "text" else None
     if fmt == "text" and fields is not None:
         raise click.UsageError("--fields chooses the columns of a record format: add --format table, json, jsonl, csv or tsv")
-    store = open_store(db)
-    have = A.max_links_by_dof(store).get(pat.dof)
-    note = None
-    if have is None:
-        note = (f"the atlas holds no complete {pat.dof}-DOF enumeration: run "
-                f"`grm-atlas enumerate --dof {pat.dof} --max-links {max_links or pat.dof + 6}`")
-    elif max_links is not None and max_links > have:
-        note = (f"the atlas holds {pat.dof}-DOF GRMs only up to {have} links: run "
-                f"`grm-atlas enumerate --dof {pat.dof} --max-links {max_links}` to search up to {max_links}")
-    f = A.Filters(dof=(pat.dof,), max_links=max_links, pattern=None)
-    recs = (A.row_to_record(r) for r in A.query(store, f))
-    matches = design(recs, pat)
-    total = len(matches)
-    if limit:
-        matches = matches[:limit]
+    found = design(pat, max_links=max_links, limit=limit, db=db)
+    matches, total, have, note = [m.match for m in found], found.total, found.complete_up_to, found.note
     if note:
         click.echo(f"grm-atlas: note: {note}", err=True)
     summary = f"{n_of_m(len(matches), total, 'GRMs')} realise {pat}" + (f" (atlas complete up to {have} links)" if have else "")
@@ -80,28 +65,18 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
 
 
 def _resolve(arg: str, db):
-    """A GRM file (or '-') or an atlas key prefix -> (symbolic A, inputs, known ratio names, label)."""
-    import sympy
-
-    from ..canonical import analyse
-    from ..exprs import parse, ratio_name
-    from ..kinematics import check_solvable, tsai_matrix
+    """A GRM file (or '-') or an atlas key prefix -> the GRM (atlas.api.GRM), named as given for
+    a file and by its key for an atlas GRM."""
+    from ..api import GRM, open_atlas
 
     if arg == "-" or os.path.exists(arg):
-        grm = read_grm(arg)
-        st = analyse(grm)
-        check_solvable(st)
-        M = tsai_matrix(st)
-        return M, list(grm.inputs), {ratio_name(j, k) for j, k in grm.gear_pairs}, arg
-    if arg.endswith(".json"):
+        grm = GRM(read_grm(arg), label=arg)
+    elif arg.endswith(".json"):
         raise GRMError(f"no such file: {arg}")
-    from ..store import atlas as A
-    from ..store.db import open_store
-
-    store = open_store(db)
-    rec = A.by_prefix(store, arg)
-    M = sympy.Matrix([[parse(x) for x in row] for row in rec.structure_matrix])
-    return M, list(rec.graph["inputs"]), {ratio_name(j, k) for j, k in rec.graph["gear_pairs"]}, rec.key
+    else:
+        grm = open_atlas(db)[arg]
+    grm.A  # an unsolvable GRM fails before the ratios are read
+    return grm
 
 
 def _ratio_pairs(items) -> dict:
@@ -128,38 +103,8 @@ def _fr(x) -> str:
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 def evaluate_command(target, ratios, torque, db, fmt):
     """Numeric A for given gear ratios, tau = A xi, and whether each jump-over condition holds."""
-    from ..exprs import parse_number
-    from ..jumpover import condition_holds, evaluate, find_jump_overs, torques
-
-    M, inputs, known, label = _resolve(target, db)
-    given = _ratio_pairs(ratios)
-    unknown = sorted(k for k in given if k not in known)
-    if unknown:
-        names = ", ".join(u if len(u) <= 24 else shown(u) for u in unknown)
-        raise GRMError(f"unknown gear ratio{'s' if len(unknown) > 1 else ''} for {label}: {names} (it has {', '.join(sorted(known))})")
-    given = {k: parse_number(v, f"--ratio {k}") for k, v in given.items()}
-    num = evaluate(M, given, known=known, inputs=inputs)
-    tau = None
-    if torque is not None:
-        parts = torque.split(",")
-        if len(parts) != len(inputs):
-            raise GRMError(f"--torque needs {len(inputs)} values (one per input {inputs}), got {len(parts)}")
-        tau = torques(num, [parse_number(t, f"--torque of input {i}") for t, i in zip(parts, inputs)])
-    jos = find_jump_overs(M, inputs)
-    holds = []
-    for j in jos:
-        try:
-            h = condition_holds(j, given)
-        except GRMError:
-            h = False
-        holds.append({"joint": j.joint, "input": j.input, "condition": j.condition, "holds": h})
-    out = {
-        "target": label,
-        "inputs": inputs,
-        "structure_matrix": [[_fr(x) for x in row] for row in num],
-        "torques": [_fr(x) for x in tau] if tau is not None else None,
-        "jump_over": holds,
-    }
+    out = _resolve(target, db).evaluate(_ratio_pairs(ratios), torque=torque).to_json()
+    tau, holds, inputs, label = out["torques"], out["jump_over"], out["inputs"], out["target"]
     if fmt == "json":
         emit_json(out)
         return
