@@ -30,11 +30,12 @@ if TYPE_CHECKING:
     from .store.atlas import Filters
     from .store.db import Store
 
+    PathLike = Union[str, os.PathLike[str]]
+    GRMLike = Union["GRM", _model.GRM, Mapping[str, Any], PathLike]
+
 #: The one exception class of the API (and of the command line): invalid input, a database that
 #: cannot be used, a request with no result. Its message is the command's one line.
 AtlasError = GRMError
-
-PathLike = Union[str, "os.PathLike[str]"]
 
 MAX_LINKS = 1000  # the list filters' bound (enumerate goes to 40)
 MAX_LIMIT = 10**9
@@ -386,9 +387,6 @@ class Evaluation(Record):
         import sympy
 
         return sympy.Matrix([[sympy.Rational(x) for x in row] for row in self._data["structure_matrix"]])
-
-
-GRMLike = Union[GRM, _model.GRM, Mapping[str, Any], PathLike]
 
 
 def load_grm(path_or_dict: GRMLike) -> GRM:
