@@ -20,7 +20,8 @@ from .schema import first_error, kind as _kind
 
 
 class GRMError(ValueError):
-    """Invalid input: the message is one line that names the offending link, edge or field."""
+    """Invalid input: the message is one line that names the offending link, edge or field.
+    The Python API's one exception class, public as ``atlas.AtlasError`` (docs/API.md)."""
 
 
 @dataclass(frozen=True)
