@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, Mapping, Sequence, Union
 
 from . import model as _model
@@ -55,6 +54,8 @@ class Record:
         object.__setattr__(self, "_data", dict(data))
 
     def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name == "_data":  # (copy and pickle probe these before _data is set)
+            raise AttributeError(name)
         try:
             return _wrap(self._data[name])
         except KeyError:
@@ -71,6 +72,9 @@ class Record:
 
     def __dir__(self):
         return sorted(set(super().__dir__()) | set(self._data))
+
+    def __reduce__(self):
+        return (Record, (self._data,))
 
     def fields(self) -> list[str]:
         return list(self._data)
@@ -382,6 +386,9 @@ class Evaluation(Record):
 
     __slots__ = ()
 
+    def __reduce__(self):
+        return (Evaluation, (self._data,))
+
     @property
     def matrix(self) -> "sympy.Matrix":
         import sympy
@@ -425,7 +432,7 @@ def _int_option(v, name: str, lo: int, hi: int) -> int | None:
     return v
 
 
-def _dof_option(dof) -> tuple[int, ...] | None:
+def _dof_option(dof: int | str | Sequence[int] | None) -> tuple[int, ...] | None:
     """dof as ``grm-atlas`` takes it ('3', '2-3'), or an int, or several ints."""
     from .enumerate import parse_dof
 
@@ -447,7 +454,7 @@ def _dof_option(dof) -> tuple[int, ...] | None:
     raise GRMError(f"--dof: {dof!r} is not a number of degrees of freedom")
 
 
-def filters(dof=None, links: int | None = None, max_links: int | None = None, unit: str | None = None,
+def filters(dof: int | str | Sequence[int] | None = None, links: int | None = None, max_links: int | None = None, unit: str | None = None,
             jointed: bool | None = None, jump_over: bool | None = None, pattern: "str | Pattern | None" = None,
             limit: int | None = None) -> "Filters":
     """The filters of ``grm-atlas list`` (atlas.store.atlas.Filters), checked as the command checks them."""
@@ -518,7 +525,7 @@ class Atlas:
         for row in A.query(self.store, f):
             yield GRM.from_record(A.row_to_record(row))
 
-    def grms(self, dof=None, links: int | None = None, max_links: int | None = None, unit: str | None = None,
+    def grms(self, dof: int | str | Sequence[int] | None = None, links: int | None = None, max_links: int | None = None, unit: str | None = None,
              jointed: bool | None = None, jump_over: bool | None = None, pattern: "str | Pattern | None" = None,
              limit: int | None = None) -> Iterator[GRM]:
         """The GRMs that pass the filters of ``grm-atlas list`` (same options, same order, lazily)."""
@@ -642,21 +649,26 @@ class DesignMatch(Record):
         super().__init__(match.to_json())
         object.__setattr__(self, "match", match)
 
+    def __reduce__(self):
+        return (DesignMatch, (self.match,))
+
     @property
     def grm(self) -> GRM:
         return GRM.from_record(self.match.record)
 
 
-@dataclass
 class Designs:
     """What :func:`design` found: the matches (smallest first, cut at ``limit``), how many there
-    are in all, and what the atlas is complete for."""
+    are in all (``total``), the largest finished --max-links of the pattern's DOF
+    (``complete_up_to``), and ``note``: what the atlas lacks of what was asked (the command's
+    stderr note), or None."""
 
-    pattern: "Pattern"
-    matches: list[DesignMatch]
-    total: int
-    complete_up_to: int | None  # the largest finished --max-links of the pattern's DOF
-    note: str | None = None  # the atlas lacks part of what was asked (the command's stderr note)
+    def __init__(self, pattern: "Pattern", matches: list[DesignMatch], total: int, complete_up_to: int | None,
+                 note: str | None = None):
+        self.pattern, self.matches, self.total, self.complete_up_to, self.note = pattern, matches, total, complete_up_to, note
+
+    def __repr__(self):
+        return f"<Designs of {self.pattern}: {len(self.matches)} of {self.total}>"
 
     def __iter__(self) -> Iterator[DesignMatch]:
         return iter(self.matches)
@@ -715,6 +727,9 @@ class GearTrains(Record):
         super().__init__(result.to_json())
         object.__setattr__(self, "result", result)
 
+    def __reduce__(self):
+        return (GearTrains, (self.result,))
+
     @property
     def notes(self) -> list[str]:
         notes = list(self.result.notes)
@@ -744,31 +759,24 @@ def gears(grm: GRMLike, pattern: str | None = None, **options: Any) -> GearTrain
 # ------------------------------------------------------------------ enumerate
 
 
-@dataclass
 class Enumeration:
     """One ``grm-atlas enumerate`` run, in steps, so that the command can check for stop signals
     between them: ``start()`` (workers, store, run record), ``shards()`` (writes each shard's
-    records as it arrives, yielding after each), ``finish()`` (the summary, run marked done).
-    ``store``, ``run_id``, ``parts`` and ``status`` say how far it got."""
+    records as it arrives, yielding after each), ``write_held()`` and ``finish()`` (the summary,
+    run marked done). ``store``, ``run_id``, ``parts`` and ``status`` say how far it got."""
 
-    params: "Params"
-    jobs: int = 1
-    shards_per_dof: int | None = None
-    scheduler: str | None = None
-    db: str | None = None
-    store: "Store | None" = None
-    run_id: int | None = None
-    parts: Any = None
-    status: str = "failed"
-    stats: Any = None
-    tasks: list = field(default_factory=list)
-    t0: float = 0.0
-    elapsed: float = 0.0
-
-    def __post_init__(self):
+    def __init__(self, params: "Params", jobs: int = 1, shards: int | None = None, scheduler: str | None = None,
+                 db: str | None = None):
         from .enumerate import Stats
 
+        self.params, self.jobs, self.shards_per_dof, self.scheduler, self.db = params, jobs, shards, scheduler, db
+        self.store: Store | None = None
+        self.run_id: int | None = None
+        self.parts: Any = None
+        self.status = "failed"
         self.stats = Stats()
+        self.tasks: list = []
+        self.t0 = self.elapsed = 0.0
         self._keys: dict[str, tuple[int, int]] = {}
         self._held: list = []
 

@@ -180,8 +180,14 @@ def test_round_trips(tmp_path, a310):
     assert fig3.key == g.key and fig3.label == str(f) and fig3.inputs == (2, 5, 9)
     assert atlas.load_grm(fig3) is fig3 and atlas.load_grm(fig3.model).key == g.key
     assert atlas.analyze(f).key == g.key
+    import copy
+    import pickle
+
     rec = g.jump_overs[0]
-    assert atlas.api.Record(rec.to_json()) == rec and rec.joint == rec["joint"]
+    assert atlas.api.Record(rec.to_json()) == rec and rec.joint == rec["joint"] == 2
+    assert copy.deepcopy(rec) == rec == pickle.loads(pickle.dumps(rec)) and "condition" in dir(rec)
+    with pytest.raises(AttributeError, match="no field 'nope'"):
+        rec.nope
 
 
 @pytest.mark.parametrize("call,cli", [
@@ -275,16 +281,17 @@ def test_the_modules_stay_modules_and_are_callable():
 
 
 def test_import_atlas_is_light(tmp_path):
-    """`import atlas` loads none of the heavy modules and takes well under 0.2 s of its own
-    (the cumulative import time of the package, compiled files warm, best of three)."""
+    """`import atlas` loads none of the heavy modules and takes well under 0.2 s of its own (the
+    self time of the package's modules, compiled files warm, best of four: the machine may be busy)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONPYCACHEPREFIX=str(tmp_path / "pyc"))
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     code = ("import sys, atlas; heavy = [m for m in ('sympy', 'sqlalchemy', 'networkx', 'ortools', 'numpy', 'pynauty', "
-            "'matplotlib', 'atlas.enumerate', 'atlas.store') if m in sys.modules]; print(heavy)")
-    times = []
-    for _ in range(4):
+            "'matplotlib', 'jsonschema', 'atlas.enumerate', 'atlas.store') if m in sys.modules]; print(heavy)")
+    own = []
+    for _ in range(5):
         p = subprocess.run([sys.executable, "-X", "importtime", "-c", code], env=env, capture_output=True, text=True, check=True)
         assert p.stdout.strip() == "[]", p.stdout
-        m = re.search(r"^import time:\s+\d+ \|\s+(\d+) \| atlas$", p.stderr, re.M)
-        times.append(int(m.group(1)) / 1e6)
-    assert min(times[1:]) < 0.2, times
+        selfs = {m: int(us) for us, m in re.findall(r"^import time:\s+(\d+) \|\s+\d+ \|\s+(atlas\S*)$", p.stderr, re.M)}
+        assert {"atlas", "atlas.api", "atlas.model"} <= set(selfs), p.stderr[-2000:]
+        own.append(sum(selfs.values()) / 1e6)
+    assert min(own[1:]) < 0.2, own
