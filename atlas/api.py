@@ -54,7 +54,7 @@ class Record:
         object.__setattr__(self, "_data", dict(data))
 
     def __getattr__(self, name: str) -> Any:
-        if name.startswith("__") or name == "_data":  # (copy and pickle probe these before _data is set)
+        if name.startswith("_"):  # (copy and pickle probe these before _data is set)
             raise AttributeError(name)
         try:
             return _wrap(self._data[name])
@@ -638,19 +638,29 @@ def _atlas_place(rep: dict, db, limit: int) -> dict:
             "same_pattern_total": total}
 
 
-class DesignMatch(Record):
+class _RecordOf(Record):
+    """The Record of an object's ``to_json()``, the object kept."""
+
+    __slots__ = ("_source",)
+
+    def __init__(self, source):
+        super().__init__(source.to_json())
+        object.__setattr__(self, "_source", source)
+
+    def __reduce__(self):
+        return (type(self), (self._source,))
+
+
+class DesignMatch(_RecordOf):
     """One GRM that realises the pattern: the fields of ``grm-atlas design --format json`` (key,
     dof, links, jointed, columns, conditions, side_conditions, jump_over, decompositions); ``grm``
     is the GRM, ``match`` the atlas.design.Match."""
 
-    __slots__ = ("match",)
+    __slots__ = ()
 
-    def __init__(self, match):
-        super().__init__(match.to_json())
-        object.__setattr__(self, "match", match)
-
-    def __reduce__(self):
-        return (DesignMatch, (self.match,))
+    @property
+    def match(self):
+        return self._source
 
     @property
     def grm(self) -> GRM:
@@ -715,20 +725,17 @@ def design(pattern: "str | Pattern", max_links: int | None = None, dof: int | No
     return Designs(pat, [DesignMatch(m) for m in matches], total, have, note)
 
 
-class GearTrains(Record):
+class GearTrains(_RecordOf):
     """The fields of ``grm-atlas gears --format json`` (target, inputs, request, options, groups,
     count, designs, best_per_geometry, ...); each design is a Record of its JSON fields (rank,
     ratios, pairs, matrix, ...). ``notes`` are the command's stderr notes, ``result`` the
     atlas.gears.run.GearsResult."""
 
-    __slots__ = ("result",)
+    __slots__ = ()
 
-    def __init__(self, result):
-        super().__init__(result.to_json())
-        object.__setattr__(self, "result", result)
-
-    def __reduce__(self):
-        return (GearTrains, (self.result,))
+    @property
+    def result(self):
+        return self._source
 
     @property
     def notes(self) -> list[str]:
