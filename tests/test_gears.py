@@ -43,7 +43,7 @@ def gears_json(*args):
     return json.loads(r.stdout)
 
 
-def check_independently(grm: GRM, target: str, design: dict, zeros, nonzero, teeth=(17, 100), max_idlers=2, db=None):
+def check_independently(grm: GRM, target: str, design: dict, zeros, nonzero, teeth=(18, 100), max_idlers=2, db=None):
     """The design's gears obey the model and `evaluate` shows the required matrix."""
     geo = groups_of(grm)
     ratios = {}
@@ -71,15 +71,18 @@ def check_independently(grm: GRM, target: str, design: dict, zeros, nonzero, tee
         assert design["ratios"][name] == p["ratio"]
         ratios[name] = r
         by_pair[(j, k)] = p
-    # one geometry per group; idler-free spur pairs of a group share the centre distance
+    # one geometry per group; idler-free spur pairs of a group share the centre distance in mm,
+    # m (N_j + N_k) / 2 or m |N_j - N_k| / 2, whatever their modules
     groups = {}
     for (j, k), (carrier, aj, ak) in geo.items():
         groups.setdefault((carrier, frozenset((aj, ak))), []).append(by_pair[(j, k)])
     for ps in groups.values():
         assert len({p["kind"] == "bevel" for p in ps}) == 1
-        cds = {p["teeth"][0] + p["teeth"][1] if p["kind"] == "external" else abs(p["teeth"][0] - p["teeth"][1])
+        cds = {F(p["module"]) * (p["teeth"][0] + p["teeth"][1] if p["kind"] == "external" else abs(p["teeth"][0] - p["teeth"][1])) / 2
                for p in ps if p["kind"] != "bevel" and p["idlers"] == 0}
         assert len(cds) <= 1
+        if cds and ps[0]["kind"] != "bevel":
+            assert cds == {F(design["groups"][ps[0]["group"]]["centre_distance_mm"])}
     # shared gears: one link, one axis, one tooth number, one kind
     for sh in design["shared"]:
         link = sh["link"]
@@ -113,7 +116,7 @@ def check_independently(grm: GRM, target: str, design: dict, zeros, nonzero, tee
 
 
 def test_fig3_designs_meet_eq38_and_eq39_exactly():
-    out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN)
+    out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN, "--per-geometry")
     designs = out["designs"]
     assert len(designs) == 10 and out["count"]["at_least"] >= 10
     # the best design of each of the 8 geometries (each of the 3 groups spur or bevel) comes too
@@ -145,10 +148,12 @@ def test_fig3_designs_meet_eq38_and_eq39_exactly():
     assert ranks == sorted(ranks) and [d["rank"] for d in designs] == list(range(1, 11))
 
 
-def test_fig3_paper_solution_needs_an_idler():
+def test_fig3_paper_solution_with_one_module_needs_an_idler():
     """Fig. 3d: link 6 one bevel gear meshing 7 and 9 (opposite signs, so Eq. 38 always holds),
-    [7,8] and [9,3] spur on carrier 2: with one module they need an idler (the paper's 10, 11)."""
-    out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN, *PAPER_FIG3, "--limit", "4")
+    [7,8] and [9,3] spur on carrier 2: with ONE module they need an idler or a ring over 100 teeth
+    (with two modules they need neither: tests/test_gears_build.py)."""
+    one = PAPER_FIG3 + ["--modules", "1"]
+    out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN, *one, "--limit", "4")
     grm = load_example("fig3")
     assert out["designs"]
     for d in out["designs"]:
@@ -158,19 +163,20 @@ def test_fig3_paper_solution_needs_an_idler():
         assert F(d["ratios"]["e_6_7"]) * F(d["ratios"]["e_9_6"]) == -1  # N7 = N9, opposite sides
         assert {"link": 6, "teeth": kinds[(7, 6)]["teeth"][1], "pairs": [[7, 6], [6, 9]]} in d["shared"]
         assert kinds[(7, 8)]["kind"] != "bevel" and kinds[(9, 3)]["kind"] != "bevel"
-        assert kinds[(7, 8)]["idlers"] + kinds[(9, 3)]["idlers"] >= 1
         assert d["idlers"] == 1  # one idler is enough
     # without idlers the shared centre distance and Eq. (39) exclude each other
-    r = invoke("gears", "--example", "fig3", "--pattern", FIG3_PATTERN, *PAPER_FIG3, "--max-idlers", "0")
+    r = invoke("gears", "--example", "fig3", "--pattern", FIG3_PATTERN, *one, "--max-idlers", "0")
     assert_one_line_error(r, "idlers")
-    # ... unless a ring may have 102 teeth: N7'(1 + r) = N9'|1 - r| with r = N8/N7' = N3/N9' = 2
-    out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN, *PAPER_FIG3, "--max-idlers", "0",
-                     "--teeth", "17-102", "--limit", "1")
+    # ... unless a ring may have 108 teeth: N7'(1 + r) = N9'|1 - r| with r = N8/N7' = N3/N9' = 2
+    out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN, *one, "--max-idlers", "0",
+                     "--teeth", "18-108", "--limit", "1")
     pairs = {tuple(p["pair"]): p for p in out["designs"][0]["pairs"]}
-    assert pairs[(7, 8)]["teeth"] == [17, 34] and pairs[(7, 8)]["kind"] == "external"
-    assert pairs[(9, 3)]["teeth"] == [51, 102] and pairs[(9, 3)]["kind"] == "internal" and pairs[(9, 3)]["ring"] == 3
+    assert pairs[(7, 8)]["teeth"] == [18, 36] and pairs[(7, 8)]["kind"] == "external"
+    assert pairs[(9, 3)]["teeth"] == [54, 108] and pairs[(9, 3)]["kind"] == "internal" and pairs[(9, 3)]["ring"] == 3
     check_independently(load_example("fig3"), str(FIG / "fig3.json"), out["designs"][0], zeros=[(1, 1)],
-                        nonzero=[(0, 0), (0, 1), (0, 2), (1, 2), (2, 1)], teeth=(17, 102), max_idlers=0)
+                        nonzero=[(0, 0), (0, 1), (0, 2), (1, 2), (2, 1)], teeth=(18, 108), max_idlers=0)
+    r = invoke("gears", "--example", "fig3", "--pattern", FIG3_PATTERN, *one, "--max-idlers", "0", "--teeth", "18-107")
+    assert r.exit_code == 2
 
 
 def test_fig1_jump_over():
@@ -260,7 +266,7 @@ def test_groups_and_axes_of_fig3():
 
 
 def test_exact_count_matches_brute_force():
-    """Teeth fixed at 17 and no idlers: every spur pair is external (s = -1; a ring needs 12 more
+    """Teeth fixed at 18 and no idlers: every spur pair is external (s = -1; a ring needs 12 more
     teeth) and every bevel pair has s = +-1. Counting geometries x sharings x signs by hand gives
     the number of designs, which the search must reach exactly."""
     import itertools
@@ -283,12 +289,12 @@ def test_exact_count_matches_brute_force():
                     continue  # coaxial partners of one bevel gear mesh from opposite sides
                 if s["78"] == s["93"] * s["76"] * s["69"] and s["76"] * s["69"] != 1:  # Eq. (39), (38)
                     count += 1
-    out = gears_json("--example", "fig3", "--jump-over", "2:5", "--teeth", "17-17", "--max-idlers", "0", "--limit", "1000")
+    out = gears_json("--example", "fig3", "--jump-over", "2:5", "--teeth", "18-18", "--max-idlers", "0", "--limit", "1000")
     assert (count, arrangements) == (24, 38)
     assert out["count"] == {"shown": count, "at_least": count, "exact": True, "arrangements": arrangements,
                             "unsettled_arrangements": 0}
     assert len({json.dumps(d["pairs"]) + json.dumps(d["shared"]) for d in out["designs"]}) == count
-    assert "24 of 24 designs" in ok("gears", "--example", "fig3", "--jump-over", "2:5", "--teeth", "17-17",
+    assert "24 of 24 designs" in ok("gears", "--example", "fig3", "--jump-over", "2:5", "--teeth", "18-18",
                                       "--max-idlers", "0", "--limit", "1000").stdout
 
 

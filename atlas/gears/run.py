@@ -17,7 +17,7 @@ from ..model import GRM, GRMError
 from ..pattern import parse_pattern
 from .model import (ADDENDUM, DEDENDUM, DEFAULT_CLEARANCE, DEFAULT_LIMIT, DEFAULT_MAX_GAIN, DEFAULT_MAX_IDLERS, DEFAULT_PRESSURE_ANGLE,
                     DEFAULT_SHAFT_ANGLE, ISO54_FIRST, ISO54_SECOND, MAX_PLANETS, RING_MIN_DIFF, fr, mm, parse_teeth, train_of)
-from .solve import (DEFAULT_WORK, MAX_GEOMETRIES, Options, Result, best_per_geometry, diagnose, geometries, search,
+from .solve import (DEFAULT_WORK, MAX_GEOMETRIES, Budget, Options, Result, best_per_geometry, diagnose, geometries, search,
                     spec_for_jump_overs, specs_for_pattern)
 
 _NUMBER = re.compile(r"-?[0-9]{1,12}(/[0-9]{1,12}|\.[0-9]{1,12})?")
@@ -327,11 +327,15 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
         if A[r, c].is_number and Fraction(str(A[r, c])) != v and tol == 0:
             raise GRMError(f"--gain {r + 1},{inputs[c]}={fr(v)}: entry A[{r + 1}, input {inputs[c]}] is {A[r, c]} for every gear train")
     physical = buildable(grm, train, opts)
-    res = search(train, A, specs, opts, physical, progress)
+    budget = Budget(opts.work, progress)  # one bound for the whole request
+    res = search(train, A, specs, opts, physical, budget=budget)
     if not res.found:
-        if res.discarded and not any("work bound" in n for n in res.notes):
-            raise GRMError(f"no design passed the checks ({res.discarded} solver designs failed them)")
-        raise GRMError(diagnose(train, A, specs, opts, physical))
+        msg = diagnose(train, A, specs, opts, physical, budget)
+        if res.discarded and msg.startswith("no design with teeth"):
+            worst = max(res.failed_checks.items(), key=lambda t: (t[1], t[0]))[0] if res.failed_checks else "?"
+            msg = (f"no design passed the checks: the search's {res.discarded} designs failed them, most often "
+                   f"'{worst}' (docs/GEARS.md); relax --length, --modules, --teeth or --max-idlers")
+        raise GRMError(msg)
     geo_note = None
     per_geo = []
     if per_geometry:
@@ -340,7 +344,8 @@ def run(grm: GRM, *, label: str | None = None, pattern: str | None = None, jump_
             geo_note = (f"{n_geo} geometries are open, more than the {MAX_GEOMETRIES} summarised: "
                         "fix some groups with --spur/--bevel")
         elif n_geo > 1:
-            per_geo, cut = best_per_geometry(train, A, specs, opts, physical, progress)
+            budget.cut = False
+            per_geo, cut = best_per_geometry(train, A, specs, opts, physical, budget=budget)
             if cut:
                 geo_note = (f"the work bound ({opts.work:g} deterministic s) left {cut} of {n_geo} geometries "
                             "unsearched: they show no design")

@@ -41,6 +41,10 @@ INT_LIMIT = 2**62
 SOLVE_WORK = 5.0
 UNSETTLED = "unsettled"
 MAX_LEVEL_SOLUTIONS = 1000
+# work charged for checking one design (exact and physical checks, ~5-10 ms), in deterministic s
+DESIGN_WORK = 0.01
+# sizes of one set of teeth tried after a failed check before those teeth are given up
+MAX_SIZE_TRIES = 3
 MAX_LEVELS = 500
 
 
@@ -56,7 +60,7 @@ class Spec:
 
 # the whole search's deterministic work (CP-SAT's deterministic seconds summed over its solves):
 # the bound that keeps one request within about half a minute; a search it cuts says so
-DEFAULT_WORK = 20.0
+DEFAULT_WORK = 15.0
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,7 @@ class Result:
     notes: list[str] = field(default_factory=list)
     arrangements: int = 0  # models (column assignment x geometry x sharing)
     unsettled: int = 0  # models the solver could not settle in time (their designs are missing)
+    failed_checks: dict = field(default_factory=dict)  # check name -> designs that failed it
 
 
 def _set_partitions(items: list[int]):
@@ -822,6 +827,8 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
     floor = {i: 0 for i in range(len(cands))}  # unsolved: objective >= floor
     found: list[Found] = []
     seen = set()  # teeth keys listed (a design once, in its smallest size that passes)
+    failed: dict = {}  # teeth key -> sizes of it that failed a check
+    failed_checks: dict = {}
     discarded = levels = 0
     notes = []
 
@@ -877,12 +884,28 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
                         batch.append((d, cands[i][0], i))
                 del exact[i]
                 floor[i] = v + 1
-            for d, spec, _i in batch:
+            checked = []
+            for d, spec, i in batch:
+                if budget.used >= budget.total:
+                    budget.cut = True  # the rest of this rank is not checked
+                    break
+                budget.spend(DESIGN_WORK)  # the checks' own cost, so that the bound holds them too
+                checked.append((d, spec, i))
                 d.checks = check_design(train, A, spec, opts, d)  # also sets the exact gain error
                 if all(d.checks.values()) and physical is not None:
                     physical(d)
-            good = [(d, spec, i) for d, spec, i in batch if all(d.checks.values())]
-            discarded += len(batch) - len(good)
+                if not all(d.checks.values()):
+                    for name, ok in d.checks.items():
+                        if not ok:
+                            failed_checks[name] = failed_checks.get(name, 0) + 1
+                    # its smallest sizes failed: a few larger ones may pass (other modules nest two
+                    # bevel cones, say), then these teeth are given up
+                    key = d.teeth_key()
+                    failed[key] = failed.get(key, 0) + 1
+                    if failed[key] == MAX_SIZE_TRIES:
+                        built[i].forbid(d)
+            good = [(d, spec, i) for d, spec, i in checked if all(d.checks.values())]
+            discarded += len(checked) - len(good)
             good.sort(key=lambda t: t[0].sort_key())
             for d, spec, i in good:
                 if d.teeth_key() in seen:
@@ -890,6 +913,8 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
                 seen.add(d.teeth_key())
                 built[i].forbid(d)
                 found.append(Found(d, spec))
+            if budget.cut:
+                break
     except OutOfWork:
         pass
     if unsettled:
@@ -908,7 +933,7 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
     shown = found[: opts.limit]
     for r, f in enumerate(shown, 1):
         f.design.rank = r
-    return Result(shown, len(found), exhausted, discarded, notes, len(cands), unsettled)
+    return Result(shown, len(found), exhausted, discarded, notes, len(cands), unsettled, failed_checks)
 
 
 # more geometries than this and the per-geometry summary is left out (fix some with --spur/--bevel)
@@ -921,14 +946,15 @@ def geometries(train: Train, opts: Options) -> list[tuple[bool, ...]]:
             if geometry_ok(train, b) and all(b[g] == bv for g, bv in opts.geometry)]
 
 
-def best_per_geometry(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, physical=None, progress=None):
+def best_per_geometry(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, physical=None, progress=None,
+                      budget: Budget | None = None):
     """The best design of each admissible geometry, as (geometry, Found or None), in the order of
     their designs' rank (geometries with no design last). The ranked list of ``search`` is
     dominated by the cheapest geometry; an arm's joint axes usually fix the geometry of some
     groups, so this shows the designer what every other choice costs. One work bound for all of
-    them (``opts.work``): a geometry it leaves unsearched gives None and a note."""
+    them (``budget``, else ``opts.work``): a geometry it leaves unsearched gives None and a note."""
     out = []
-    budget = Budget(opts.work, progress)
+    budget = budget or Budget(opts.work, progress)
     cut = 0
     for b in geometries(train, opts):
         one = dataclasses.replace(opts, geometry=tuple(enumerate(b)), limit=1)
@@ -943,7 +969,8 @@ def best_per_geometry(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts
     return out, cut
 
 
-def diagnose(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, physical=None) -> str:
+def diagnose(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, physical=None,
+             budget: Budget | None = None) -> str:
     """Why no design exists: the first constraint (in a fixed order) whose relaxation, together
     with the ones before it, gives a design."""
     from .model import ISO54_SECOND, MAX_IDLERS, MAX_TEETH
@@ -971,7 +998,8 @@ def diagnose(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options
         exact = "exactly" if opts.gain_tolerance == 0 else f"within relative error {opts.gain_tolerance}"
         steps.append((f"the wanted gains cannot be met {exact}", "gains", None))
     cur_specs, cur = list(specs), opts
-    budget = Budget(opts.work)
+    budget = budget or Budget(opts.work)
+    budget.cut = False
     for text, what, value in steps:
         if what == "gains":
             cur_specs = [dataclasses.replace(s, gains=()) for s in cur_specs]
