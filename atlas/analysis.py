@@ -9,14 +9,14 @@ import sympy
 
 from .canonical import analyse, canonicalize
 from .decompose import DecompositionBudgetError, decompose, undecomposable_links, unitwise_in_file_numbering
-from .exprs import canonical as normal
 from .jumpover import find_jump_overs
 from .kinematics import check_solvable, tsai_matrix
 from .model import GRM
+from .ratfun import entry_text
 
 
 def matrix_text(A) -> list[list[str]]:
-    return [[str(normal(A[r, c])) for c in range(A.cols)] for r in range(A.rows)]
+    return [[entry_text(A[r, c]) for c in range(A.cols)] for r in range(A.rows)]
 
 
 def pattern_of(rows: list[list[str]]) -> str:
@@ -89,9 +89,9 @@ def torque_relation(A, grm: GRM) -> list[str]:
     for r in range(A.rows):
         terms = []
         for c, inp in enumerate(grm.inputs):
-            e = normal(A[r, c])
-            if e != 0:
-                terms.append(f"({e})*xi_{inp}" if e != 1 else f"xi_{inp}")
+            e = entry_text(A[r, c])
+            if e != "0":
+                terms.append(f"({e})*xi_{inp}" if e != "1" else f"xi_{inp}")
         out.append(f"tau_{r + 1} = " + (" + ".join(terms) if terms else "0"))
     return out
 

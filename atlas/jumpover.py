@@ -39,7 +39,7 @@ from .exprs import canonical, parse_number, sample_value, symbol
 from .kinematics import det_numeric
 from .lazy import lazy_module
 from .model import GRMError
-from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms, factor_text
+from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms, entry_text, factor_text
 
 sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
@@ -502,7 +502,7 @@ def _jump_overs_prepared(prep: "_Prepared", cands, inputs) -> Iterator[JumpOver]
                 joint=r + 1,
                 column=c,
                 input=inputs[c],
-                entry=prep.text[r, c] if prep.text is not None else str(canonical(prep.A[r, c])),
+                entry=prep.text[r, c] if prep.text is not None else entry_text(prep.A[r, c]),
                 ratio=ch.ratio.name,
                 value=ch.value,
                 condition=f"{ch.ratio.name} = {_str_cached(ch.value)}",
@@ -784,7 +784,7 @@ def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None, inputs: 
             dv = _ev(d, p)
             if dv == 0:
                 raise GRMError(
-                    f"these ratios make a denominator vanish in the entry of {entry_name(r, c, inputs)}: {canonical(e)}"
+                    f"these ratios make a denominator vanish in the entry of {entry_name(r, c, inputs)}: {entry_text(e)}"
                 )
             row.append(_ev(n, p) / dv)
         out.append(row)

@@ -217,8 +217,14 @@ class FR:
         return out
 
     def text(self) -> str:
+        """The canonical text of a matrix entry, the one every command prints: the signed
+        coefficient, then the factors (each normalised: content 1, leading term positive) in the
+        order of their texts, a '/' before the denominator's; a lone sum without parentheses."""
         if self.c == 0:
             return "0"
+        lone = self._lone_sum()
+        if lone is not None:
+            return _poly_text(lone)
         num = sorted(_fac_text(p, e) for p, e in self.f.items() if e > 0)
         den = sorted(_fac_text(p, -e) for p, e in self.f.items() if e < 0)
         a, b = self.c.numerator, self.c.denominator
@@ -230,6 +236,31 @@ class FR:
         if dparts:
             s += "/" + (dparts[0] if len(dparts) == 1 else "(" + "*".join(dparts) + ")")
         return s
+
+    def _lone_sum(self):
+        """The polynomial when self is exactly one sum (coefficient 1, power 1), else None."""
+        if self.c == 1 and len(self.f) == 1:
+            ((poly, e),) = self.f.items()
+            if e == 1 and len(poly) > 1:
+                return poly
+        return None
+
+    def latex(self) -> str:
+        """:meth:`text` as LaTeX: the same factors in the same order, ratios as e_{k,j}, a
+        denominator as a fraction."""
+        if self.c == 0:
+            return "0"
+        lone = self._lone_sum()
+        if lone is not None:
+            return _poly_latex(lone)
+        num = [t for _, t in sorted((_fac_text(p, e), _fac_latex(p, e)) for p, e in self.f.items() if e > 0)]
+        den = [t for _, t in sorted((_fac_text(p, -e), _fac_latex(p, -e)) for p, e in self.f.items() if e < 0)]
+        a, b = self.c.numerator, self.c.denominator
+        sign = "-" if a < 0 else ""
+        a = abs(a)
+        top = " ".join(([str(a)] if a != 1 or not num else []) + num)
+        bottom = " ".join(([str(b)] if b != 1 else []) + den)
+        return sign + (f"\\frac{{{top}}}{{{bottom}}}" if bottom else top)
 
     def __repr__(self):
         return f"FR({self.text()})"
@@ -344,6 +375,45 @@ def _fac_text(poly: Poly, e: int) -> str:
     if len(poly) > 1:
         t = f"({t})"
     return t if e == 1 else f"{t}**{e}"
+
+
+def _name_latex(name: str) -> str:
+    """A ratio e_k_j as e_{k,j}; other names as they are."""
+    parts = name.split("_")
+    return f"e_{{{parts[1]},{parts[2]}}}" if len(parts) == 3 and parts[0] == "e" else name
+
+
+def _poly_latex(poly: Poly) -> str:
+    out = []
+    for i, (mono, c) in enumerate(poly):
+        body = " ".join(_name_latex(n) if e == 1 else f"{_name_latex(n)}^{{{e}}}" for n, e in mono)
+        a = abs(c)
+        t = str(a) if not body else body if a == 1 else f"{a} {body}"
+        out.append(("-" if c < 0 else "") + t if i == 0 else (" - " if c < 0 else " + ") + t)
+    return "".join(out)
+
+
+@lru_cache(maxsize=65536)
+def _fac_latex(poly: Poly, e: int) -> str:
+    t = _poly_latex(poly)
+    if len(poly) > 1:
+        t = f"\\left({t}\\right)"
+    return t if e == 1 else f"{t}^{{{e}}}"
+
+
+def entry_text(expr) -> str:
+    """The canonical text (FR.text) of a sympy expression: what the sympy paths (analyze, design,
+    evaluate) print for a matrix entry, identical to the enumerator's stored text."""
+    return FR.from_sympy(expr).text()
+
+
+def matrix_latex(rows) -> str:
+    """A matrix of canonical entry texts as LaTeX (a bracketed matrix environment), each entry
+    the LaTeX of the same factored form. The texts are read with the restricted parser."""
+    from .exprs import parse
+
+    body = r" \\ ".join(" & ".join(FR.from_sympy(parse(t)).latex() for t in row) for row in rows)
+    return r"\left[\begin{matrix}" + body + r"\end{matrix}\right]"
 
 
 def _pmul(p: dict, q: dict) -> dict:

@@ -1,4 +1,4 @@
--- grm-atlas atlas schema, version 2, postgresql dialect.
+-- grm-atlas atlas schema, version 3, postgresql dialect.
 -- Generated from atlas/store/models.py by scripts/dump_schema.py: do not edit by hand.
 
 CREATE TABLE meta (
@@ -118,4 +118,4 @@ SELECT g.key, g.dof, g.links, j.ordinal, j.joint, j.input,
   j.grm_id
 FROM jump_overs j JOIN grms g ON g.id = j.grm_id;
 
-INSERT INTO meta (name, value) VALUES ('schema_version', '2');
+INSERT INTO meta (name, value) VALUES ('schema_version', '3');

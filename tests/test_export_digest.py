@@ -1,8 +1,9 @@
-"""The exported atlas is byte for byte what the code of commit 3481a76 (before the enumerator was
-made fast) exported for the same parameters: every optimisation of the enumerator must keep it.
+"""The exported atlas is byte for byte the reference export of schema version 3 (entries in their
+canonical text, atlas.ratfun FR.text) for the same parameters: every optimisation of the
+enumerator must keep it.
 
 The digests are sha256 of `grm-atlas export --format json` after `grm-atlas enumerate ...` into an
-empty SQLite file, taken from that commit."""
+empty SQLite file."""
 from __future__ import annotations
 
 import hashlib
@@ -13,11 +14,11 @@ from atlas_helpers import ok
 
 DIGESTS = {
     # (dof, max links, extra enumerate options) -> sha256 of the JSON export
-    ("3", 12, ()): "5b0412fc5367e507a2345edf1bc78102bb444e20439f54041580022d2e3d48ec",
-    ("1-2", 9, ()): "2632f8289fa9ac718e8441d58f48343fbbe917e1bb367c5c9d6d7581850e0ad0",
-    ("2-3", 10, ("--jointed", "only")): "b91281b57f81ed6410e7c5185414b90a503abb52a9246523a9a49d7193b73791",
-    ("3", 11, ("--units", "extended")): "2a3e5d3b43eeb9723324417122c79996155f7c00a943e5ce9443f2b89712d3ce",
-    ("4", 13, ()): "f4e15a19ef20fee743d6f15c76e78686b153f74967fbf086444dcd54042da367",
+    ("3", 12, ()): "0a61b4889902e3e51f7a1275fa39608426c7f0dceb0ebb5c21a9cc62b542b4b7",
+    ("1-2", 9, ()): "039ecc790d9e62af4f878f917e068bffe10cf1a066e6c7b6c98f920bd497fc8d",
+    ("2-3", 10, ("--jointed", "only")): "c52a03bdf2323f8af0049eaa191737fb8b1f8b7e3aed38927e6bcf217e1c31c0",
+    ("3", 11, ("--units", "extended")): "aef87863873652288d6185df1588746aab0042367e693dc66996caf3fe0a0f50",
+    ("4", 13, ()): "68bbe02525fdcd7845f002da6f2e8911b7341cccab954c6789f4be4ab16434d1",
 }
 
 

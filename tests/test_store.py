@@ -243,7 +243,7 @@ def test_by_prefix(tmp_path, recs_2_7):
 def test_schema_version_recorded_and_tables(tmp_path):
     store = new_store(tmp_path)
     with store.session() as s:
-        assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION) == "2"
+        assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION) == "3"
     insp = inspect(store.engine)
     assert set(insp.get_table_names()) == {"meta", "runs", "units", "grms", "matrix_entries", "decompositions",
                                            "grm_units", "jump_overs"}
@@ -289,22 +289,22 @@ def test_schema_sql_creates_a_usable_atlas(tmp_path, recs_2_7):
 
 
 def test_migration_path_to_a_next_version(tmp_path, monkeypatch, recs_2_7):
-    p = tmp_path / "v2.sqlite"
+    p = tmp_path / "v3.sqlite"
     store = open_store(str(p), create=True)
     A.add_records(store, recs_2_7)
     store.close()
     ran = []
 
-    def _to_3(conn):
+    def _to_4(conn):
         ran.append(True)
         conn.execute(text("ALTER TABLE grms ADD COLUMN note TEXT"))
 
-    monkeypatch.setattr(models, "SCHEMA_VERSION", 3)
-    monkeypatch.setitem(migrations.STEPS, 3, _to_3)
+    monkeypatch.setattr(models, "SCHEMA_VERSION", 4)
+    monkeypatch.setitem(migrations.STEPS, 4, _to_4)
     store = open_store(str(p), create=True)
     assert ran == [True]
     with store.session() as s:
-        assert s.get(Meta, "schema_version").value == "3"
+        assert s.get(Meta, "schema_version").value == "4"
     assert "note" in {c["name"] for c in inspect(store.engine).get_columns("grms")}
     assert len(all_records(store)) == len(recs_2_7)
     store.close()
@@ -313,15 +313,15 @@ def test_migration_path_to_a_next_version(tmp_path, monkeypatch, recs_2_7):
     # a fresh database is created at the current version directly, without running the steps
     fresh = open_store(str(tmp_path / "fresh.sqlite"), create=True)
     with fresh.session() as s:
-        assert s.get(Meta, "schema_version").value == "3"
+        assert s.get(Meta, "schema_version").value == "4"
     assert ran == [True]
 
 
 def test_missing_migration_step_is_an_error(tmp_path, monkeypatch):
-    p = tmp_path / "v2.sqlite"
+    p = tmp_path / "v3.sqlite"
     open_store(str(p), create=True).close()
-    monkeypatch.setattr(models, "SCHEMA_VERSION", 3)
-    with pytest.raises(RuntimeError, match="no migration to schema version 3"):
+    monkeypatch.setattr(models, "SCHEMA_VERSION", 4)
+    with pytest.raises(RuntimeError, match="no migration to schema version 4"):
         open_store(str(p), create=True)
 
 
@@ -366,8 +366,8 @@ def test_newer_schema_is_refused_and_untouched(tmp_path_factory, tmp_path, cmd):
 
 def test_newer_schema_refused_by_open_store(tmp_path_factory, tmp_path):
     db = copy_db(built_db(tmp_path_factory, 2, 6), tmp_path, "newer.sqlite")
-    sql(db, "UPDATE meta SET value = '3' WHERE name = 'schema_version'")
-    with pytest.raises(GRMError, match="schema version 3, newer than this grm-atlas understands \\(2\\)"):
+    sql(db, "UPDATE meta SET value = '4' WHERE name = 'schema_version'")
+    with pytest.raises(GRMError, match="schema version 4, newer than this grm-atlas understands \\(3\\)"):
         open_store(str(db), create=True)
 
 

@@ -1,6 +1,6 @@
 """Schema version 2 (issue 15): the SQL views atlas_grms (one row per GRM, its matrix as JSON) and
 atlas_jump_overs (one row per jump-over condition, with joint, input and input column), the
-migration from version 1, and read opens that do not migrate (a read-only atlas stays untouched).
+migration from version 1 (a read-only atlas older than version 3 is refused, untouched).
 On PostgreSQL too when ATLAS_TEST_PG_URL names a server (see .ci/postgres.sh)."""
 from __future__ import annotations
 
@@ -96,17 +96,18 @@ def test_migration_from_version_1(atlas9, tmp_path):
     recs = _records(atlas9)
     v1 = _as_version_1(atlas9, tmp_path / "v1.sqlite")
     before = v1.read_bytes()
-    # read commands read a version-1 atlas as it is: no write
-    r = CliRunner().invoke(cli, ["counts", "--db", str(v1), "--format", "json"])
-    assert r.exit_code == 0 and sum(x["total"] for x in json.loads(r.stdout)) == 49
+    # version 3 rewrites entry texts, which every command reads: a read-only open cannot migrate
+    # and says so in one line, the file untouched
     ro = f"sqlite:///file:{v1}?mode=ro&uri=true"
     r = CliRunner().invoke(cli, ["export", "--db", ro, "--format", "jsonl"])
-    assert r.exit_code == 0 and len(r.stdout.splitlines()) == 49
+    assert r.exit_code == 2 and "read-only" in r.stderr and len(r.stderr.splitlines()) == 1
     assert v1.read_bytes() == before
-    # a writing open migrates: views created, version 2, the rows untouched
-    store = open_store(str(v1), create=True)
+    # a read command migrates: views created, version 3, the rows untouched
+    r = CliRunner().invoke(cli, ["counts", "--db", str(v1), "--format", "json"])
+    assert r.exit_code == 0 and sum(x["total"] for x in json.loads(r.stdout)) == 49
+    store = open_store(str(v1))
     with store.engine.connect() as conn:
-        assert conn.execute(text("SELECT value FROM meta WHERE name = 'schema_version'")).scalar() == "2"
+        assert conn.execute(text("SELECT value FROM meta WHERE name = 'schema_version'")).scalar() == "3"
         check_views(conn, recs)
     store.close()
     assert [r.to_json() for r in _records(str(v1))] == [r.to_json() for r in recs]

@@ -709,16 +709,10 @@ def show_command(key, db, fmt):
 
 
 def latex_matrix(rows) -> str:
-    import sympy
+    from ..ratfun import matrix_latex
 
-    from ..exprs import parse
+    return matrix_latex(rows)
 
-    M = sympy.Matrix([[parse(x) for x in r] for r in rows])
-    names = {}
-    for s in M.free_symbols:
-        _, k, j = s.name.split("_", 2)
-        names[s] = f"e_{{{k},{j}}}"
-    return sympy.latex(M, symbol_names=names)
 
 # ------------------------------------------------------------------ verify
 

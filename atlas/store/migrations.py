@@ -9,14 +9,15 @@ The schema version lives in the database, in the ``meta`` table (``name='schema_
 * A database at a version newer than this code knows is refused (db.open_store).
 
 Version 2 added the SQL views ``atlas_grms`` and ``atlas_jump_overs`` (``_to_2``; VIEWS below).
+Version 3 writes an entry that is one sum without outer parentheses (``_to_3``).
 A read open does not migrate across a step that only adds views (VIEW_ONLY_STEPS); ``enumerate``
-and ``serve`` do.
+and ``serve`` do. Every open migrates across version 3 (every command reads entry texts).
 
-Adding version 3: change models.py, set ``models.SCHEMA_VERSION = 3``, write ``_to_3(conn)`` below
+Adding version 4: change models.py, set ``models.SCHEMA_VERSION = 4``, write ``_to_4(conn)`` below
 (dialect-neutral: ``Table.create(conn)``, ``Index.create(conn)``, or plain SQL that SQLite and
 PostgreSQL both accept, e.g. ``ALTER TABLE grms ADD COLUMN note TEXT``), register it as
-``STEPS[3] = _to_3``, regenerate db/schema*.sql with ``python scripts/dump_schema.py`` (keeping the
-version-2 files as db/schema-v2*.sql), and add a test that a version-2 database migrates.
+``STEPS[4] = _to_4``, regenerate db/schema*.sql with ``python scripts/dump_schema.py`` (keeping the
+version-3 files as db/schema-v3*.sql), and add a test that a version-3 database migrates.
 """
 from __future__ import annotations
 
@@ -108,8 +109,43 @@ def _to_2(conn: Connection) -> None:
     create_views(conn)
 
 
+def lone_sum_text(expr: str) -> str:
+    """A version-2 entry text as version 3 writes it: a lone sum (coefficient 1, power 1) without
+    the parentheses around all of it, '(a - b)' -> 'a - b' (FR.text); other texts unchanged."""
+    if not expr.startswith("("):
+        return expr
+    depth = 0
+    for i, ch in enumerate(expr):
+        depth += (ch == "(") - (ch == ")")
+        if depth == 0:
+            return expr[1:-1] if i == len(expr) - 1 else expr
+    return expr
+
+
+def _to_3(conn: Connection) -> None:
+    """Version 3 writes a matrix entry that is one sum without outer parentheses (one canonical
+    text per entry in every command): the stored entries and the jump-over records' ``entry``."""
+    import json
+
+    from ..jsontext import record_dumps
+
+    rows = conn.execute(text("SELECT grm_id, \"row\", col, expr FROM matrix_entries WHERE expr LIKE '(%'")).all()
+    for gid, r, c, expr in rows:
+        new = lone_sum_text(expr)
+        if new != expr:
+            conn.execute(text("UPDATE matrix_entries SET expr = :e WHERE grm_id = :g AND \"row\" = :r AND col = :c"),
+                         {"e": new, "g": gid, "r": r, "c": c})
+    for gid, ordinal, data in conn.execute(text("SELECT grm_id, ordinal, data FROM jump_overs")).all():
+        d = json.loads(data)
+        new = lone_sum_text(d.get("entry", ""))
+        if new != d.get("entry", ""):
+            d["entry"] = new
+            conn.execute(text("UPDATE jump_overs SET data = :d WHERE grm_id = :g AND ordinal = :o"),
+                         {"d": record_dumps(d), "g": gid, "o": ordinal})
+
+
 # version -> the step that brings a database from version-1 to version
-STEPS: dict[int, Callable[[Connection], None]] = {2: _to_2}
+STEPS: dict[int, Callable[[Connection], None]] = {2: _to_2, 3: _to_3}
 
 # versions whose step adds only views: a reader of an older database needs none of them, so a
 # read open does not migrate across them (a read-only or shared atlas stays untouched)

@@ -6,7 +6,7 @@ from datetime import datetime
 from sqlalchemy import Boolean, DateTime, ForeignKey, Index, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-SCHEMA_VERSION = 2  # 2: the views atlas_grms, atlas_jump_overs (migrations.VIEWS)
+SCHEMA_VERSION = 3  # 2: the views atlas_grms, atlas_jump_overs (migrations.VIEWS); 3: entry texts (migrations._to_3)
 
 
 class Base(DeclarativeBase):
