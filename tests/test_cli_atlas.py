@@ -388,6 +388,7 @@ def test_show_json(db310, all310):
     g = next(x for x in all310 if x["jump_over"] and x["jointed"])
     obj = json.loads(ok("show", g["key"][:12].upper(), "--db", db310, "--format", "json").stdout)
     latex = obj.pop("latex")
+    assert obj.pop("gear_pairs") == len(g["graph"]["gear_pairs"])
     assert obj == g
     assert latex.startswith(r"\left[\begin{matrix}")
 

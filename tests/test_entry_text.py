@@ -121,3 +121,9 @@ def test_version_2_atlas_is_migrated_to_the_same_export(atlas9, tmp_path):
     con.close()
     ok("verify", "--db", db, "-q")
 
+
+
+def test_show_json_gives_gear_pairs_as_list_does(atlas9):
+    rec = _show(atlas9, NEGATED)
+    listed = {r["key"]: r for r in json.loads(ok("list", "--db", atlas9, "--format", "json").stdout)}
+    assert rec["gear_pairs"] == listed[NEGATED]["gear_pairs"] == len(rec["graph"]["gear_pairs"]) == 5

@@ -678,6 +678,7 @@ def show_command(key, db, fmt):
     rec = A.by_prefix(store, key)
     if fmt == "json":
         obj = export_object(rec)
+        obj["gear_pairs"] = rec.gear_pairs  # (as list and analyze give it; the graph lists the pairs)
         obj["latex"] = latex_matrix(rec.structure_matrix)
         emit_json(obj)
         return
