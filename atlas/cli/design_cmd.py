@@ -7,7 +7,7 @@ import os
 import click
 
 from ..exprs import NUMBER_HELP, shown
-from ..model import GRMError
+from ..model import GRMError, example_names, load_example
 from .atlas_cmd import MAX_LINKS, db_option
 from .common import MAX_LIMIT, bounded, emit_json, read_grm
 from .output import Schema, field, fields_option, format_option, n_of_m, write_records
@@ -79,16 +79,18 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
                        f"--format json --fields key,decompositions lists them all)")
 
 
-def _resolve(arg: str, db):
-    """A GRM file (or '-') or an atlas key prefix -> (symbolic A, inputs, known ratio names, label)."""
+def _resolve(arg: str | None, db, example: str | None = None):
+    """A GRM file (or '-'), an atlas key prefix or a shipped example -> (symbolic A, inputs, known
+    ratio names, label)."""
     import sympy
 
     from ..canonical import analyse
     from ..exprs import parse, ratio_name
     from ..kinematics import check_solvable, tsai_matrix
 
-    if arg == "-" or os.path.exists(arg):
-        grm = read_grm(arg)
+    if example is not None or arg == "-" or os.path.exists(arg):
+        grm = load_example(example) if example is not None else read_grm(arg)
+        arg = arg or example
         st = analyse(grm)
         check_solvable(st)
         M = tsai_matrix(st)
@@ -121,17 +123,20 @@ def _fr(x) -> str:
 
 
 @click.command("evaluate")
-@click.argument("target", metavar="KEY|FILE")
+@click.argument("target", metavar="KEY|FILE", required=False)
+@click.option("--example", type=click.Choice(example_names()), help="Evaluate one of the paper's GRMs shipped with the package.")
 @click.option("--ratio", "ratios", multiple=True, metavar="e_K_J=VALUE", help=f"A gear ratio ({NUMBER_HELP}); repeat for each.")
 @click.option("--torque", default=None, metavar="XI1,XI2,...", help="Actuator torques, in column order (numbers as for --ratio): prints tau = A xi.")
 @db_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
-def evaluate_command(target, ratios, torque, db, fmt):
+def evaluate_command(target, example, ratios, torque, db, fmt):
     """Numeric A for given gear ratios, tau = A xi, and whether each jump-over condition holds."""
     from ..exprs import parse_number
     from ..jumpover import condition_holds, evaluate, find_jump_overs, torques
 
-    M, inputs, known, label = _resolve(target, db)
+    if (target is None) == (example is None):
+        raise click.UsageError("give a KEY or FILE (or '-' for stdin), or --example NAME" + ("" if target is None else ", not both"))
+    M, inputs, known, label = _resolve(target, db, example)
     given = _ratio_pairs(ratios)
     unknown = sorted(k for k in given if k not in known)
     if unknown:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 import click
 
@@ -55,10 +56,12 @@ def _flatten(placements):
 @click.command("draw")
 @click.argument("file", metavar="KEY|FILE", type=str, required=False)
 @click.option("--example", type=click.Choice(example_names()), help="Draw one of the paper's GRMs shipped with the package.")
-@click.option("-o", "--output", "output", required=True, metavar="OUT", help="Output file: .svg, .png or .pdf.")
+@click.option("-o", "--output", "output", required=True, metavar="OUT", help="Output file: .svg, .png or .pdf; '-' writes to stdout.")
+@click.option("--format", "fmt", type=click.Choice(["svg", "png", "pdf"]), default=None,
+              help="Drawing format (default: OUT's suffix; svg for '-o -').")
 @click.option("--units", "units", is_flag=True, help="Shade each unit of the GRM's decomposition.")
 @click.option("--db", default=None, metavar="URL", help="Atlas to look KEY up in (default: $ATLAS_DB, else db/atlas.sqlite).")
-def draw_command(file, example, output, units, db):
+def draw_command(file, example, output, fmt, units, db):
     """Draw the GRM stored under KEY, or given in FILE (JSON; '-' reads stdin), in the paper's style.
 
     Primary links are solid circles in a row from the base, input links solid rectangles, other
@@ -68,12 +71,19 @@ def draw_command(file, example, output, units, db):
         raise click.UsageError("give a KEY, a FILE (or '-' for stdin) or --example NAME")
     if file is not None and example is not None:
         raise click.UsageError("give a KEY or FILE, or --example NAME, not both")
-    from ..draw import output_format, draw
+    from ..draw import draw, output_format, render
 
-    output_format(output, None)  # a bad suffix fails before any work
+    to_stdout = output == "-"
+    if not to_stdout:
+        output_format(output, fmt)  # a bad suffix fails before any work
     grm = resolve_grm(file, example, db)
     groups = decomposition_units(grm) if units else None
-    draw(grm, output, units=groups)
+    if to_stdout:  # the drawing is the output: nothing else on stdout
+        out = sys.stdout.buffer
+        out.write(render(grm, fmt or "svg", units=groups))
+        out.flush()
+        return
+    draw(grm, output, fmt=fmt, units=groups)
     click.echo(f"wrote {output}")
 
 
