@@ -57,6 +57,7 @@ def analyse_grm(grm: GRM, extended: bool = True, limit: int = 100) -> dict:
         else:
             unassigned = u.to_json() if u is not None else None
             note = (u.message() if u is not None else "no decomposition into catalogue units")
+    jump_over = [j.to_json() for j in find_jump_overs(T, list(grm.inputs))]
     return {
         "name": grm.name,
         "valid": True,
@@ -79,7 +80,8 @@ def analyse_grm(grm: GRM, extended: bool = True, limit: int = 100) -> dict:
         "agree": agree if decs else None,
         "pattern": pattern_of(tsai_rows),
         "torque_relation": torque_relation(T, grm),
-        "jump_over": [j.to_json() for j in find_jump_overs(T, list(grm.inputs))],
+        "jump_over": jump_over,
+        "jump_over_capable": bool(jump_over),
     }
 
 

@@ -205,15 +205,15 @@ function openHash(){
 }
 function exportText(kind){
   var rows = shown.map(function(g){
-    return {key: g.k, dof: g.d, links: g.l, gear_pairs: g.g, jointed: !!g.j, jump_over: !!g.o, pattern: g.p,
+    return {key: g.k, dof: g.d, links: g.l, gear_pairs: g.g, jointed: !!g.j, jump_over_capable: !!g.o, pattern: g.p,
             units: g.u, inputs: g.i, structure_matrix: g.a, jump_over_conditions: g.c};
   });
   var text, type;
   if (kind === 'json'){ text = JSON.stringify(rows, null, 1) + '\n'; type = 'application/json'; }
   else {
     var q = function(v){ v = String(v); return /[",\n]/.test(v) ? '"' + v.replace(/"/g, '""') + '"' : v; };
-    text = 'key,dof,links,gear_pairs,jointed,jump_over,pattern,units\n' + rows.map(function(r){
-      return [r.key, r.dof, r.links, r.gear_pairs, +r.jointed, +r.jump_over, r.pattern, r.units.join(' ')].map(q).join(',');
+    text = 'key,dof,links,gear_pairs,jointed,jump_over_capable,pattern,units\n' + rows.map(function(r){
+      return [r.key, r.dof, r.links, r.gear_pairs, +r.jointed, +r.jump_over_capable, r.pattern, r.units.join(' ')].map(q).join(',');
     }).join('\n') + '\n';
     type = 'text/csv';
   }
@@ -316,7 +316,7 @@ def _write_page(out, n, counts, title, dofs, links, units) -> None:
 
     rows = "".join(
         f"<tr><td>{r['dof']}</td><td>{r['links']}</td><td>{r['total']}</td><td>{r['disjointed']}</td>"
-        f"<td>{r['jointed']}</td><td>{r['jump_over']}</td></tr>"
+        f"<td>{r['jointed']}</td><td>{r['jump_over_capable']}</td></tr>"
         for r in counts
     )
     unit_list = sorted(units, key=lambda nm: _order(get(nm)))

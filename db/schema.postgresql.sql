@@ -36,7 +36,7 @@ CREATE TABLE grms (
 	links INTEGER NOT NULL,
 	gear_pairs INTEGER NOT NULL,
 	jointed BOOLEAN NOT NULL,
-	jump_over BOOLEAN NOT NULL,
+	jump_over_capable BOOLEAN NOT NULL,
 	pattern VARCHAR(512) NOT NULL,
 	graph TEXT NOT NULL,
 	run_id INTEGER,
@@ -47,7 +47,7 @@ CREATE TABLE grms (
 
 CREATE INDEX ix_grms_jointed ON grms (dof, jointed);
 
-CREATE INDEX ix_grms_jump ON grms (jump_over, dof);
+CREATE INDEX ix_grms_jump ON grms (jump_over_capable, dof);
 
 CREATE INDEX ix_grms_pattern ON grms (dof, pattern);
 
@@ -95,7 +95,7 @@ CREATE TABLE matrix_entries (
 );
 
 CREATE VIEW atlas_grms AS
-SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over_capable, g.pattern,
   (SELECT json_agg(r.cells ORDER BY r."row")::text FROM
     (SELECT e."row" AS "row", json_agg(e.expr ORDER BY e.col) AS cells
      FROM matrix_entries e WHERE e.grm_id = g.id GROUP BY e."row") r) AS matrix_json,

@@ -188,17 +188,17 @@ def test_counts_formats(db310, all310):
     rows = counts_of(db310)
     want = {}
     for g in all310:
-        c = want.setdefault((g["dof"], g["links"]), {"total": 0, "jointed": 0, "jump_over": 0})
+        c = want.setdefault((g["dof"], g["links"]), {"total": 0, "jointed": 0, "jump_over_capable": 0})
         c["total"] += 1
         c["jointed"] += g["jointed"]
-        c["jump_over"] += bool(g["jump_over"])
+        c["jump_over_capable"] += bool(g["jump_over"])
     assert [(r["dof"], r["links"]) for r in rows] == sorted(want)
     for r in rows:
         w = want[(r["dof"], r["links"])]
-        assert (r["total"], r["jointed"], r["jump_over"], r["disjointed"]) == (
-            w["total"], w["jointed"], w["jump_over"], w["total"] - w["jointed"])
+        assert (r["total"], r["jointed"], r["jump_over_capable"], r["disjointed"]) == (
+            w["total"], w["jointed"], w["jump_over_capable"], w["total"] - w["jointed"])
     table = ok("counts", "--db", db310).stdout.splitlines()
-    assert table[0].split() == ["dof", "links", "total", "disjointed", "jointed", "jump_over"]
+    assert table[0].split() == ["dof", "links", "total", "disjointed", "jointed", "jump_over_capable"]
     assert set(table[1]) == {"-", " "}
     assert [[int(x) for x in ln.split()] for ln in table[2:-1]] == [list(r.values()) for r in rows]
     assert table[-1].split() == ["all", str(len(all310)), str(sum(not g["jointed"] for g in all310)),
@@ -214,8 +214,8 @@ def test_counts_of_an_empty_atlas(tmp_path):
     db = tmp_path / "e.sqlite"
     ok("enumerate", "--dof", "1", "--max-links", "2", "--jointed", "only", "--db", db, "-q")  # no 1-DOF jointed GRM
     assert counts_of(db) == []
-    assert ok("counts", "--db", db).stdout.split() == ["dof", "links", "total", "disjointed", "jointed", "jump_over",
-                                                        "---", "-----", "-----", "----------", "-------", "---------"]
+    assert ok("counts", "--db", db).stdout.split() == ["dof", "links", "total", "disjointed", "jointed", "jump_over_capable",
+                                                        "---", "-----", "-----", "----------", "-------", "-----------------"]
 
 
 # ------------------------------------------------------------------ list
@@ -263,12 +263,12 @@ def test_list_filters(db310, all310, args, pred):
     got = json.loads(r.stdout)
     assert [g["key"] for g in got] == want
     for g in got:
-        assert list(g) == ["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"]
+        assert list(g) == ["key", "dof", "links", "gear_pairs", "jointed", "jump_over_capable", "pattern", "units"]
     by_key = {g["key"]: g for g in all310}
-    for g in json.loads(ok("list", "--db", db310, *args, "--format", "json", "--fields", "key,decompositions,jump_over").stdout):
+    for g in json.loads(ok("list", "--db", db310, *args, "--format", "json", "--fields", "key,decompositions,jump_over_capable").stdout):
         full = by_key[g["key"]]
         assert g == {"key": full["key"], "decompositions": [d["text"] for d in full["decompositions"]],
-                     "jump_over": bool(full["jump_over"])}
+                     "jump_over_capable": bool(full["jump_over"])}
 
 
 def test_list_filters_are_not_vacuous(all310):
@@ -286,7 +286,7 @@ def test_list_limit_and_formats(db310, all310):
     assert [g["key"] for g in json.loads(ok("list", "--db", db310, *pat, "--limit", "3", "--format", "json").stdout)] == want
     r = ok("list", "--db", db310, "--links", "9")
     lines = r.stdout.splitlines()
-    assert lines[0].split() == ["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"]
+    assert lines[0].split() == ["key", "dof", "links", "gear_pairs", "jointed", "jump_over_capable", "pattern", "units"]
     nine = [g for g in all310 if g["links"] == 9]
     assert [ln.split()[0] for ln in lines[2:]] == [g["key"] for g in nine]
     assert r.stderr == f"{len(nine)} GRMs\n"
@@ -300,7 +300,7 @@ def test_list_limit_and_formats(db310, all310):
     tf = {True: "true", False: "false"}
     for x in rows:
         g = by_key[x["key"]]
-        assert (x["jointed"], x["jump_over"], x["pattern"]) == (tf[g["jointed"]], tf[bool(g["jump_over"])], g["pattern"])
+        assert (x["jointed"], x["jump_over_capable"], x["pattern"]) == (tf[g["jointed"]], tf[bool(g["jump_over"])], g["pattern"])
         assert x["units"].split() == g["units"]
     # nothing matches: empty output, not an error
     r = ok("list", "--db", db310, "--links", "4", "--format", "json")

@@ -86,7 +86,7 @@ def test_every_format_has_the_same_columns_and_true_false(db310, name):
 def test_booleans_are_true_false_in_every_format(db310, all310):
     nine = [g for g in all310 if g["links"] == 9]
     assert {g["jointed"] for g in nine} == {True, False}
-    out, js, _, flat = parse_all(["list", "--db", db310, "--links", "9"], ("--fields", "key,jointed,jump_over"))
+    out, js, _, flat = parse_all(["list", "--db", db310, "--links", "9"], ("--fields", "key,jointed,jump_over_capable"))
     assert [o["jointed"] for o in js] == [g["jointed"] for g in nine]
     for f in ("csv", "tsv"):
         assert {r[1] for r in flat[f][1:]} == {"true", "false"} and {r[2] for r in flat[f][1:]} <= {"true", "false"}
@@ -97,14 +97,14 @@ def test_booleans_are_true_false_in_every_format(db310, all310):
 
 
 def test_fields_choose_and_order_the_columns(db310, all310):
-    fields = ("--fields", "jump_over,key,units,decompositions")
+    fields = ("--fields", "jump_over_capable,key,units,decompositions")
     out, js, jl, flat = parse_all(["list", "--db", db310, "--links", "9"], fields)
     nine = [g for g in all310 if g["links"] == 9]
-    assert js == jl == [{"jump_over": bool(g["jump_over"]), "key": g["key"], "units": g["units"],
+    assert js == jl == [{"jump_over_capable": bool(g["jump_over"]), "key": g["key"], "units": g["units"],
                          "decompositions": [d["text"] for d in g["decompositions"]]} for g in nine]
-    assert flat["csv"][0] == ["jump_over", "key", "units", "decompositions"]
+    assert flat["csv"][0] == ["jump_over_capable", "key", "units", "decompositions"]
     assert [r[3] for r in flat["csv"][1:]] == [" | ".join(d["text"] for d in g["decompositions"]) for g in nine]
-    assert out["table"].splitlines()[0].split() == ["jump_over", "key", "units", "decompositions"]
+    assert out["table"].splitlines()[0].split() == ["jump_over_capable", "key", "units", "decompositions"]
     # export: the chosen columns only (its default is every field, byte-identical json)
     got = json.loads(ok("export", "--db", db310, "--links", "9", "--fields", "key,graph").stdout)
     assert got == [{"key": g["key"], "graph": g["graph"]} for g in nine]

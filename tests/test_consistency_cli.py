@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import atlas
-from atlas_helpers import assert_one_line_error, invoke, ok
+from atlas_helpers import assert_one_line_error, built_db, invoke, ok
 
 EXAMPLES = Path(atlas.__file__).parent / "data" / "examples"
 FIG3_RATIOS = ["--ratio", "e_3_9=2", "--ratio", "e_4_8=-3", "--ratio", "e_6_7=5/2", "--ratio", "e_9_6=-1/3",
@@ -30,3 +30,25 @@ def test_draw_to_stdout():
     assert svg.startswith(b"<?xml") and b"</svg>" in svg and b"wrote" not in svg
     png = ok("draw", "--example", "fig1", "-o", "-", "--format", "png").stdout_bytes
     assert png.startswith(b"\x89PNG\r\n\x1a\n")
+
+
+def test_jump_over_is_the_list_and_jump_over_capable_the_flag(tmp_path_factory, tmp_path):
+    db = built_db(tmp_path_factory, 3, 9)
+    listed = json.loads(ok("list", "--db", db, "--format", "json", "--fields", "key,jump_over_capable").stdout)
+    exported = {r["key"]: r for r in json.loads(ok("export", "--db", db, "--format", "json").stdout)}
+    assert sum(r["jump_over_capable"] for r in listed) == 4
+    for r in listed:
+        e = exported[r["key"]]
+        assert r["jump_over_capable"] is e["jump_over_capable"] is bool(e["jump_over"]) and isinstance(e["jump_over"], list)
+    capable = next(r["key"] for r in listed if r["jump_over_capable"])
+    shown = json.loads(ok("show", capable, "--db", db, "--format", "json").stdout)
+    assert shown["jump_over_capable"] is True and shown["jump_over"] == exported[capable]["jump_over"]
+    f = tmp_path / "g.json"
+    f.write_text(json.dumps(shown["graph"]))
+    analyzed = json.loads(ok("analyze", f, "--format", "json").stdout)
+    assert analyzed["jump_over_capable"] is True and analyzed["jump_over"] == shown["jump_over"]
+    counts = json.loads(ok("counts", "--db", db, "--format", "json").stdout)
+    assert sum(c["jump_over_capable"] for c in counts) == 4 and all("jump_over" not in c for c in counts)
+    designed = json.loads(ok("design", "--pattern", "x x x / 0 x x / 0 0 x", "--db", db, "--format", "json",
+                             "--fields", "key,jump_over").stdout)
+    assert designed and all(isinstance(m["jump_over"], list) for m in designed)

@@ -458,14 +458,14 @@ def test_sql_counts_per_dof_and_links(small_atlas):
     rows = _run(db, QUERIES["How many GRMs per DOF and links"])
     want = {}
     for r in export:
-        c = want.setdefault((r["dof"], r["links"]), {"total": 0, "disjointed": 0, "jointed": 0, "jump_over": 0})
+        c = want.setdefault((r["dof"], r["links"]), {"total": 0, "disjointed": 0, "jointed": 0, "jump_over_capable": 0})
         c["total"] += 1
         c["jointed" if r["jointed"] else "disjointed"] += 1
-        c["jump_over"] += bool(r["jump_over_capable"])
+        c["jump_over_capable"] += bool(r["jump_over_capable"])
     assert [(r["dof"], r["links"]) for r in rows] == sorted(want)
-    assert {(r["dof"], r["links"]): {k: r[k] for k in ("total", "disjointed", "jointed", "jump_over")} for r in rows} == want
+    assert {(r["dof"], r["links"]): {k: r[k] for k in ("total", "disjointed", "jointed", "jump_over_capable")} for r in rows} == want
     # the README's counts table for these sizes
-    got = {(r["dof"], r["links"]): (r["total"], r["jointed"], r["jump_over"]) for r in rows}
+    got = {(r["dof"], r["links"]): (r["total"], r["jointed"], r["jump_over_capable"]) for r in rows}
     assert got[(3, 9)] == (43, 7, 4) and got[(2, 9)] == (120, 15, 6) and got[(1, 5)] == (2, 0, 0)
 
 

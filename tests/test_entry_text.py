@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+from pathlib import Path
 
 import pytest
 import sympy
@@ -13,6 +14,8 @@ from atlas.exprs import parse
 from atlas.ratfun import FR, entry_text, matrix_latex
 from atlas.store.migrations import lone_sum_text
 from atlas_helpers import built_db, copy_db, ok
+
+REPO = Path(__file__).resolve().parent.parent
 
 # 3 DOF, 9 links: the issue's example entry (a negated sum) and an entry that is a lone sum
 NEGATED = "8084ba1d8135d4d9fabc6c17"
@@ -95,10 +98,28 @@ def test_lone_sum_text_of_version_2():
         assert lone_sum_text(t) == t
 
 
+def _as_version_2(con) -> None:
+    """The schema of version 2 (db/schema-v2.sql): the flag grms.jump_over, its views."""
+    con.executescript("DROP VIEW atlas_grms; DROP VIEW atlas_jump_overs;"
+                      "ALTER TABLE grms RENAME COLUMN jump_over_capable TO jump_over;")
+    ref = sqlite3.connect(":memory:")
+    ref.executescript((REPO / "db" / "schema-v2.sql").read_text())
+    for (sql,) in ref.execute("SELECT sql FROM sqlite_master WHERE type = 'view'"):
+        con.execute(sql)
+    def schema(c):
+        objs = sorted(c.execute("SELECT type, name, tbl_name FROM sqlite_master"))
+        return objs, {t: [r[1] for r in c.execute(f"PRAGMA table_info({t})")] for ty, t, _ in objs if ty in ("table", "view")}
+
+    assert schema(con) == schema(ref)  # the version-2 tables, views and their columns
+    ref.close()
+
+
 def test_version_2_atlas_is_migrated_to_the_same_export(atlas9, tmp_path):
     before = ok("export", "--db", atlas9, "--format", "json").stdout_bytes
+    counts = ok("counts", "--db", atlas9, "--format", "json").stdout
     db = copy_db(atlas9, tmp_path, "v2.sqlite")
     con = sqlite3.connect(db)
+    _as_version_2(con)
     n = con.execute("UPDATE matrix_entries SET expr = '(' || expr || ')' WHERE expr NOT LIKE '%(%' AND expr LIKE '% %'").rowcount
     assert n > 0  # the version-2 text of every lone sum
     rows = con.execute("SELECT grm_id, ordinal, data FROM jump_overs").fetchall()
@@ -116,6 +137,7 @@ def test_version_2_atlas_is_migrated_to_the_same_export(atlas9, tmp_path):
     con.close()
     after = ok("export", "--db", db, "--format", "json").stdout_bytes
     assert after == before
+    assert ok("counts", "--db", db, "--format", "json").stdout == counts
     con = sqlite3.connect(db)
     assert con.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone() == ("3",)
     con.close()

@@ -141,7 +141,7 @@ def _whole(db) -> list:
         "entries": "SELECT COUNT(*) FROM grms g WHERE (SELECT COUNT(*) FROM matrix_entries e WHERE e.grm_id = g.id) != g.dof * g.dof",
         "decompositions": "SELECT COUNT(*) FROM grms g WHERE NOT EXISTS (SELECT 1 FROM decompositions d WHERE d.grm_id = g.id)",
         "units": "SELECT COUNT(*) FROM grms g WHERE NOT EXISTS (SELECT 1 FROM grm_units u WHERE u.grm_id = g.id)",
-        "jump_over": "SELECT COUNT(*) FROM grms g WHERE g.jump_over != EXISTS (SELECT 1 FROM jump_overs j WHERE j.grm_id = g.id)",
+        "jump_over": "SELECT COUNT(*) FROM grms g WHERE g.jump_over_capable != EXISTS (SELECT 1 FROM jump_overs j WHERE j.grm_id = g.id)",
     }
     return [name for name, q in checks.items() if _q(db, q)[0][0]]
 

@@ -94,9 +94,9 @@ def test_serve_over_http(server):
     status, body = _get(base + "/atlas/atlas_grms.json?_facet=links")
     table = json.loads(body)
     facets = table["facet_results"]
-    assert {"dof", "links", "jointed", "jump_over", "units_json"} <= set(facets)  # from the metadata
+    assert {"dof", "links", "jointed", "jump_over_capable", "units_json"} <= set(facets)  # from the metadata
     assert {f["value"]: f["count"] for f in facets["links"]["results"]} == {7: 1, 8: 5, 9: 43}
-    assert len(_rows(base, "/atlas/atlas_grms", links=9, jump_over=1)) == 4
+    assert len(_rows(base, "/atlas/atlas_grms", links=9, jump_over_capable=1)) == 4
     # canned queries: the CLI's answers
     for p in (PATTERN, "x x x / x x x / 0 0 x"):
         got = sorted(r["key"] for r in _rows(base, "/atlas/pattern", pattern=p))

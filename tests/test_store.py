@@ -70,7 +70,7 @@ def test_records_round_trip(tmp_path, recs_3_10, recs_2_7):
     with store.session() as s:
         for row in s.scalars(select(GRMRow)):
             rec = back[row.key]
-            assert (row.dof, row.links, row.gear_pairs, row.jointed, row.jump_over, row.pattern) == (
+            assert (row.dof, row.links, row.gear_pairs, row.jointed, row.jump_over_capable, row.pattern) == (
                 rec.dof, rec.links, rec.gear_pairs, rec.jointed, rec.jump_over_capable, rec.pattern)
             assert json.loads(row.graph) == rec.graph
             assert {u.unit for u in row.units} == set(rec.unit_names)
@@ -136,7 +136,7 @@ def test_entry_classes(tmp_path, recs_3_10):
     # a jump-over entry can vanish, and a later row of its column is not zero
     n = 0
     with store.session() as s:
-        for row in s.scalars(select(GRMRow).where(GRMRow.jump_over.is_(True))):
+        for row in s.scalars(select(GRMRow).where(GRMRow.jump_over_capable.is_(True))):
             cls = {(e.row, e.col): e.cls for e in row.entries}
             inputs = json.loads(row.graph)["inputs"]
             for jo in row.jump_overs:
@@ -266,7 +266,7 @@ def test_key_is_unique_in_the_database(tmp_path, recs_2_7):
     with pytest.raises(GRMError):
         with store.session() as s:
             s.add(GRMRow(key=r.key, dof=r.dof, links=r.links, gear_pairs=r.gear_pairs, jointed=False,
-                         jump_over=False, pattern=r.pattern, graph="{}"))
+                         jump_over_capable=False, pattern=r.pattern, graph="{}"))
     assert table_sizes(store)["grms"] == 1
 
 
@@ -690,7 +690,7 @@ def test_packed_records_from_workers_store_the_same_rows(tmp_path):
         A.add_records(store, recs)
         store.close()
         dbs.append(tmp_path / name)
-    for table, cols in (("grms", "key, dof, links, gear_pairs, jointed, jump_over, pattern, graph"),
+    for table, cols in (("grms", "key, dof, links, gear_pairs, jointed, jump_over_capable, pattern, graph"),
                         ("matrix_entries", "grm_id, row, col, expr, cls"), ("decompositions", "grm_id, digest, text, all_disjointed, data"),
                         ("grm_units", "grm_id, unit"), ("jump_overs", "grm_id, ordinal, joint, input, data")):
         rows = [sql(db, f"SELECT {cols} FROM {table} ORDER BY rowid") for db in dbs]

@@ -61,17 +61,17 @@ def test_deleted_only_disjointed_decomposition_flips_jointed(db):
 
 
 def test_flipped_jump_over_flag(db):
-    gid, key, graph, _ = one_grm(db, "jump_over")
-    sql(db, "UPDATE grms SET jump_over = 0 WHERE id = ?", (gid,))
+    gid, key, graph, _ = one_grm(db, "jump_over_capable")
+    sql(db, "UPDATE grms SET jump_over_capable = 0 WHERE id = ?", (gid,))
     assert failing(db)[0] == f"{key}: jump-over flag is false, recomputed true"
-    gid2, key2, _, _ = one_grm(db, "NOT jump_over")
-    sql(db, "UPDATE grms SET jump_over = 1 WHERE id = ?", (gid2,))
+    gid2, key2, _, _ = one_grm(db, "NOT jump_over_capable")
+    sql(db, "UPDATE grms SET jump_over_capable = 1 WHERE id = ?", (gid2,))
     lines = failing(db)
     assert f"{key2}: jump-over flag is true, recomputed false" in lines
 
 
 def test_deleted_jump_over_record(db):
-    gid, key, graph, _ = one_grm(db, "jump_over")
+    gid, key, graph, _ = one_grm(db, "jump_over_capable")
     joint, inp, data = sql(db, "SELECT joint, input, data FROM jump_overs WHERE grm_id = ? ORDER BY ordinal LIMIT 1", (gid,))[0]
     sql(db, "DELETE FROM jump_overs WHERE grm_id = ? AND joint = ? AND input = ?", (gid, joint, inp))
     line = failing(db)[0]

@@ -40,7 +40,7 @@ def atlas9(tmp_path_factory):
 def check_views(conn, recs):
     """The views agree with the records read through the ORM, GRM by GRM."""
     by_key = {r.key: r for r in recs}
-    rows = conn.execute(text("SELECT key, dof, links, gear_pairs, jointed, jump_over, pattern, matrix_json, units_json,"
+    rows = conn.execute(text("SELECT key, dof, links, gear_pairs, jointed, jump_over_capable, pattern, matrix_json, units_json,"
                              " decompositions, jump_over_conditions, inputs_json, graph_json FROM atlas_grms")).all()
     assert sorted(r[0] for r in rows) == sorted(by_key)
     for key, dof, links, gears, jointed, jump, pattern, mat, units, ndec, njo, inputs, graph in rows:
@@ -70,7 +70,7 @@ def test_views_on_a_new_atlas(atlas9):
         assert set(inspect(conn).get_view_names()) == {"atlas_grms", "atlas_jump_overs"}
         check_views(conn, recs)
         # the views answer the common questions in plain SQL
-        n = conn.execute(text("SELECT count(*) FROM atlas_grms WHERE jump_over AND links = 9")).scalar()
+        n = conn.execute(text("SELECT count(*) FROM atlas_grms WHERE jump_over_capable AND links = 9")).scalar()
         assert n == 4
         n = conn.execute(text("SELECT count(*) FROM atlas_grms g, json_each(g.units_json) u WHERE u.value = 'JU-3'")).scalar()
         assert n == sum("JU-3" in r.unit_names for r in recs) > 0
@@ -83,6 +83,7 @@ def _as_version_1(src: str, dst: Path) -> Path:
     con.backup(out)
     con.close()
     out.executescript("DROP VIEW atlas_grms; DROP VIEW atlas_jump_overs;"
+                      "ALTER TABLE grms RENAME COLUMN jump_over_capable TO jump_over;"
                       "UPDATE meta SET value = '1' WHERE name = 'schema_version'; VACUUM;")
     ref = sqlite3.connect(":memory:")
     ref.executescript((REPO / "db" / "schema-v1.sql").read_text())

@@ -530,7 +530,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 
 # ------------------------------------------------------------------ counts
 
-COUNT_SUMS = ("total", "disjointed", "jointed", "jump_over")
+COUNT_SUMS = ("total", "disjointed", "jointed", "jump_over_capable")
 COUNTS = Schema([field(c) for c in ("dof", "links") + COUNT_SUMS])
 
 
@@ -539,7 +539,7 @@ COUNTS = Schema([field(c) for c in ("dof", "links") + COUNT_SUMS])
 @format_option()
 @fields_option(COUNTS)
 def counts_command(db, fmt, fields):
-    """Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over)."""
+    """Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over capable)."""
     from ..store import atlas as A
     from ..store.db import open_store
 
@@ -566,12 +566,12 @@ LIST = Schema([
     Column("links", lambda r: r.links),
     Column("gear_pairs", lambda r: r.gear_pairs),
     Column("jointed", lambda r: r.jointed),
-    Column("jump_over", lambda r: r.jump_over_capable),
+    Column("jump_over_capable", lambda r: r.jump_over_capable),
     Column("pattern", lambda r: r.pattern),
     Column("units", lambda r: r.unit_names),
     Column("decompositions", lambda r: [d["text"] for d in r.decompositions], join=" | "),
     Column("structure_matrix", lambda r: r.structure_matrix),
-], default=["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"])
+], default=["key", "dof", "links", "gear_pairs", "jointed", "jump_over_capable", "pattern", "units"])
 
 
 def count_note(store, f, shown: int, noun: str = "GRMs") -> str:

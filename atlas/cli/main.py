@@ -21,7 +21,7 @@ LAZY: dict[str, tuple[str, str]] = {
                 "Analyse the GRM in FILE (JSON; '-' reads stdin): validation, canonical form, key, "
                 "decomposition into units, structure matrix unit by unit and by Tsai's method, torques, jump-over."),
     "counts": ("atlas.cli.atlas_cmd:counts_command",
-               "Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over)."),
+               "Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over capable)."),
     "design": ("atlas.cli.design_cmd:design_command",
                "GRMs of the atlas that can realise the pattern, with the gear-ratio conditions to impose."),
     "draw": ("atlas.cli.draw_cmd:draw_command",

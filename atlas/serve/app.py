@@ -15,7 +15,7 @@ GRM_COLUMNS = {
     "links": "Number of links, base included.",
     "gear_pairs": "Number of gear pairs (heavy edges).",
     "jointed": "1 when no composition of the GRM is all-disjointed (it needs a jointed unit).",
-    "jump_over": "1 when some entry of A can vanish under a gear-ratio condition (jump-over capable).",
+    "jump_over_capable": "1 when some entry of A can vanish under a gear-ratio condition (jump-over capable).",
     "pattern": "Zero/non-zero pattern of A, rows joints, columns inputs: 'x x x / 0 x x / 0 0 x'.",
     "matrix_json": "The structure matrix A as JSON rows of entries in ratio symbols e_k_j (rows joints, columns inputs).",
     "units_json": "The catalogue units of any decomposition, as a JSON array.",
@@ -44,20 +44,20 @@ QUERIES = {
         "title": "GRMs with a structure-matrix pattern",
         "description": "Rows separated by '/', entries 0 (zero), x (non-zero), * (anything); column order is free "
                        "(columns are actuators), exactly as grm-atlas list --pattern. Example: x x x / 0 x x / 0 0 x",
-        "sql": "select key, dof, links, gear_pairs, jointed, jump_over, pattern, units_json from atlas_grms\n"
+        "sql": "select key, dof, links, gear_pairs, jointed, jump_over_capable, pattern, units_json from atlas_grms\n"
                "where grm_matches_pattern(pattern, :pattern)\norder by dof, links, key",
     },
     "unit": {
         "title": "GRMs using a unit",
         "description": "GRMs with some decomposition that uses the unit (e.g. JU-3), as grm-atlas list --unit.",
-        "sql": "select g.key, g.dof, g.links, g.jointed, g.jump_over, g.pattern, g.units_json from atlas_grms g\n"
+        "sql": "select g.key, g.dof, g.links, g.jointed, g.jump_over_capable, g.pattern, g.units_json from atlas_grms g\n"
                "where exists (select 1 from grm_units u where u.grm_id = g.grm_id and u.unit = :unit)\n"
                "order by g.dof, g.links, g.key",
     },
     "jump_over_by_size": {
         "title": "Jump-over capable GRMs by size",
         "description": "Per DOF and number of links: GRMs, jump-over capable GRMs and jump-over conditions.",
-        "sql": "select dof, links, count(*) as grms, sum(jump_over) as jump_over_capable,\n"
+        "sql": "select dof, links, count(*) as grms, sum(jump_over_capable) as jump_over_capable,\n"
                "  sum(jump_over_conditions) as conditions\nfrom atlas_grms group by dof, links order by dof, links",
     },
     "jump_over_of_size": {
@@ -79,12 +79,12 @@ def metadata(store_url: str) -> dict:
         "source": "grm-atlas",
         "databases": {
             DB_NAME: {
-                "description": "The atlas (schema version 2). Start with the views atlas_grms and atlas_jump_overs.",
+                "description": "The atlas (schema version 3). Start with the views atlas_grms and atlas_jump_overs.",
                 "tables": {
                     "atlas_grms": {
                         "description": "One row per GRM, its structure matrix as JSON.",
                         "columns": GRM_COLUMNS,
-                        "facets": ["dof", "links", "jointed", "jump_over", {"array": "units_json"}],
+                        "facets": ["dof", "links", "jointed", "jump_over_capable", {"array": "units_json"}],
                         "sort": "links",
                     },
                     "atlas_jump_overs": {

@@ -139,7 +139,7 @@ def _new_row(rec: PackedRecord, run_id: int | None) -> dict:
     """The grms row of a record not yet stored (its id comes from the database)."""
     return {
         "key": rec.key, "dof": rec.dof, "links": rec.links, "gear_pairs": rec.gear_pairs, "jointed": rec.jointed,
-        "jump_over": rec.jump_over_capable, "pattern": rec.pattern, "graph": rec.graph, "run_id": run_id,
+        "jump_over_capable": rec.jump_over_capable, "pattern": rec.pattern, "graph": rec.graph, "run_id": run_id,
     }
 
 
@@ -396,7 +396,7 @@ def _where(stmt, f: Filters):
     if f.jointed is not None:
         stmt = stmt.where(GRMRow.jointed == f.jointed)
     if f.jump_over is not None:
-        stmt = stmt.where(GRMRow.jump_over == f.jump_over)
+        stmt = stmt.where(GRMRow.jump_over_capable == f.jump_over)
     if f.pattern is not None:
         stmt = stmt.where(GRMRow.dof == f.pattern.dof)
     return stmt
@@ -412,7 +412,7 @@ def counts(store: Store) -> list[dict]:
         q = (
             select(
                 GRMRow.dof, GRMRow.links, func.count(),
-                func.sum(func.cast(GRMRow.jointed, Integer)), func.sum(func.cast(GRMRow.jump_over, Integer)),
+                func.sum(func.cast(GRMRow.jointed, Integer)), func.sum(func.cast(GRMRow.jump_over_capable, Integer)),
             )
             .group_by(GRMRow.dof, GRMRow.links)
             .order_by(GRMRow.dof, GRMRow.links)
@@ -420,7 +420,7 @@ def counts(store: Store) -> list[dict]:
         out = []
         for dof, links, total, jointed, jump in s.execute(q):
             jointed, jump = int(jointed or 0), int(jump or 0)
-            out.append({"dof": dof, "links": links, "total": total, "disjointed": total - jointed, "jointed": jointed, "jump_over": jump})
+            out.append({"dof": dof, "links": links, "total": total, "disjointed": total - jointed, "jointed": jointed, "jump_over_capable": jump})
         return out
 
 

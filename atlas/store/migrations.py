@@ -9,7 +9,8 @@ The schema version lives in the database, in the ``meta`` table (``name='schema_
 * A database at a version newer than this code knows is refused (db.open_store).
 
 Version 2 added the SQL views ``atlas_grms`` and ``atlas_jump_overs`` (``_to_2``; VIEWS below).
-Version 3 writes an entry that is one sum without outer parentheses (``_to_3``).
+Version 3 writes an entry that is one sum without outer parentheses and renames the flag
+``grms.jump_over`` to ``jump_over_capable`` (``_to_3``).
 A read open does not migrate across a step that only adds views (VIEW_ONLY_STEPS); ``enumerate``
 and ``serve`` do. Every open migrates across version 3 (every command reads entry texts).
 
@@ -37,7 +38,7 @@ from .models import Base, Meta
 VIEWS: dict[str, dict[str, str]] = {
     "sqlite": {
         "atlas_grms": """CREATE VIEW atlas_grms AS
-SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over_capable, g.pattern,
   (SELECT json_group_array(json(r.cells)) FROM
     (SELECT e."row" AS "row",
        (SELECT json_group_array(c.expr) FROM
@@ -62,7 +63,7 @@ FROM jump_overs j JOIN grms g ON g.id = j.grm_id""",
     },
     "postgresql": {
         "atlas_grms": """CREATE VIEW atlas_grms AS
-SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over_capable, g.pattern,
   (SELECT json_agg(r.cells ORDER BY r."row")::text FROM
     (SELECT e."row" AS "row", json_agg(e.expr ORDER BY e.col) AS cells
      FROM matrix_entries e WHERE e.grm_id = g.id GROUP BY e."row") r) AS matrix_json,
@@ -91,8 +92,13 @@ def _views_for(dialect_name: str) -> dict[str, str]:
     return VIEWS.get(dialect_name, VIEWS["sqlite"])
 
 
-def create_views(conn: Connection) -> None:
-    for name, sql in _views_for(conn.dialect.name).items():
+def _version_2_views(dialect_name: str) -> dict[str, str]:
+    """The views as version 2 defined them, over its column grms.jump_over (renamed in 3)."""
+    return {name: sql.replace("g.jump_over_capable,", "g.jump_over,") for name, sql in _views_for(dialect_name).items()}
+
+
+def create_views(conn: Connection, views: dict[str, str] | None = None) -> None:
+    for name, sql in (views or _views_for(conn.dialect.name)).items():
         conn.execute(text(f"DROP VIEW IF EXISTS {name}"))
         conn.execute(text(sql))
 
@@ -106,7 +112,7 @@ def _drop_views(target, connection, **kw) -> None:
 
 def _to_2(conn: Connection) -> None:
     """Version 2 adds the views atlas_grms and atlas_jump_overs (no table changes)."""
-    create_views(conn)
+    create_views(conn, _version_2_views(conn.dialect.name))
 
 
 def lone_sum_text(expr: str) -> str:
@@ -124,11 +130,17 @@ def lone_sum_text(expr: str) -> str:
 
 def _to_3(conn: Connection) -> None:
     """Version 3 writes a matrix entry that is one sum without outer parentheses (one canonical
-    text per entry in every command): the stored entries and the jump-over records' ``entry``."""
+    text per entry in every command): the stored entries and the jump-over records' ``entry``;
+    and names the flag grms.jump_over_capable (``jump_over`` is the list of conditions in every
+    command), in the view atlas_grms too."""
     import json
 
     from ..jsontext import record_dumps
 
+    for name in _views_for(conn.dialect.name):  # (they read the column renamed here)
+        conn.execute(text(f"DROP VIEW IF EXISTS {name}"))
+    conn.execute(text("ALTER TABLE grms RENAME COLUMN jump_over TO jump_over_capable"))
+    create_views(conn)
     rows = conn.execute(text("SELECT grm_id, \"row\", col, expr FROM matrix_entries WHERE expr LIKE '(%'")).all()
     for gid, r, c, expr in rows:
         new = lone_sum_text(expr)

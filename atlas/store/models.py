@@ -6,7 +6,7 @@ from datetime import datetime
 from sqlalchemy import Boolean, DateTime, ForeignKey, Index, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-SCHEMA_VERSION = 3  # 2: the views atlas_grms, atlas_jump_overs (migrations.VIEWS); 3: entry texts (migrations._to_3)
+SCHEMA_VERSION = 3  # 2: the views atlas_grms, atlas_jump_overs (migrations.VIEWS); 3: entry texts, grms.jump_over_capable (migrations._to_3)
 
 
 class Base(DeclarativeBase):
@@ -49,7 +49,7 @@ class GRMRow(Base):
     links: Mapped[int] = mapped_column(Integer)
     gear_pairs: Mapped[int] = mapped_column(Integer)
     jointed: Mapped[bool] = mapped_column(Boolean)
-    jump_over: Mapped[bool] = mapped_column(Boolean)
+    jump_over_capable: Mapped[bool] = mapped_column(Boolean)
     pattern: Mapped[str] = mapped_column(String(512))  # zero/non-zero pattern, canonical column order
     graph: Mapped[str] = mapped_column(Text)  # JSON in the examples' schema, canonical numbering
     run_id: Mapped[int | None] = mapped_column(ForeignKey("runs.id"), nullable=True)
@@ -62,7 +62,7 @@ class GRMRow(Base):
     __table_args__ = (
         Index("ix_grms_size", "dof", "links"),
         Index("ix_grms_jointed", "dof", "jointed"),
-        Index("ix_grms_jump", "jump_over", "dof"),
+        Index("ix_grms_jump", "jump_over_capable", "dof"),
         Index("ix_grms_pattern", "dof", "pattern"),
     )
 

@@ -273,8 +273,8 @@ def verify_row(row: GRMRow, runs: list[dict]) -> list[str]:
         diff = [f"stored joint {a}, input {b}: {cnd}" for a, b, cnd in sorted(have - want, key=str)]
         diff += [f"missing joint {a}, input {b}: {cnd}" for a, b, cnd in sorted(want - have, key=str)]
         out.append("jump-over records differ from the recomputed ones" + (f" ({'; '.join(diff)})" if diff else " (order or details)"))
-    if bool(row.jump_over) != bool(recomputed):
-        out.append(f"jump-over flag is {str(bool(row.jump_over)).lower()}, recomputed {str(bool(recomputed)).lower()}")
+    if bool(row.jump_over_capable) != bool(recomputed):
+        out.append(f"jump-over flag is {str(bool(row.jump_over_capable)).lower()}, recomputed {str(bool(recomputed)).lower()}")
     return out
 
 
