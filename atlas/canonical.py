@@ -13,6 +13,7 @@ from functools import lru_cache
 import pynauty
 
 from .model import GRM, GRMError
+from .words import counted
 
 # Hard bound on the size of what we analyse: nothing a user hands us may run for minutes.
 MAX_LINKS = 200
@@ -121,7 +122,7 @@ def analyse(grm: GRM) -> Structure:
     n = len(prim) - 1
     inputs = grm.inputs
     if len(inputs) != n:
-        raise GRMError(f"a {n}-DOF GRM needs {n} inputs, got {len(inputs)}")
+        raise GRMError(f"a {n}-DOF GRM needs {counted(n, 'input')}, got {len(inputs)}")
     if len(set(inputs)) != len(inputs):
         dup = next(v for v in inputs if inputs.count(v) > 1)
         raise GRMError(f"input link {dup} is repeated")
@@ -133,7 +134,7 @@ def analyse(grm: GRM) -> Structure:
 
     L = len(links)
     if len(grm.gear_pairs) != L - 1 - n:
-        raise GRMError(f"{L} links and {n} DOF need {L - 1 - n} gear pairs, got {len(grm.gear_pairs)}")
+        raise GRMError(f"{L} links and {n} DOF need {counted(L - 1 - n, 'gear pair')}, got {len(grm.gear_pairs)}")
 
     seen_pairs = set()
     circuits = []

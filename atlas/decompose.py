@@ -51,6 +51,7 @@ from .canonical import Structure, analyse
 from .compose import Disjointed, Item, Jointed, compose, item_to_json
 from .exprs import ratio
 from .model import GRM, GRMError
+from .words import counted
 from .units import Unit, units
 from .unitwise import unitwise_matrix
 
@@ -333,7 +334,7 @@ class _Search:
         self.nodes += k
         if self.nodes > self.budget:
             raise DecompositionBudgetError(
-                f"decomposition search stopped after {self.budget} steps ({len(self.found)} decompositions found so far); "
+                f"decomposition search stopped after {self.budget} steps ({counted(len(self.found), 'decomposition')} found so far); "
                 "the graph is too large or too ambiguous for an exhaustive search",
                 found=self.found.values(),
             )

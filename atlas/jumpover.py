@@ -40,6 +40,7 @@ from .kinematics import det_numeric
 from .lazy import lazy_module
 from .model import GRMError
 from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms, entry_text, factor_text
+from .words import counted
 
 sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
@@ -476,7 +477,7 @@ def _iter_jump_overs(A: sympy.Matrix, inputs: Sequence[int]) -> Iterator[JumpOve
     if A.rows != A.cols:
         raise GRMError(f"the structure matrix must be square, got {A.rows} x {A.cols}")
     if len(inputs) != A.cols:
-        raise GRMError(f"{len(inputs)} input links given for a matrix with {A.cols} columns")
+        raise GRMError(f"{counted(len(inputs), 'input link')} given for a matrix with {counted(A.cols, 'column')}")
     cands = _candidate_entries(A)
     if not cands:
         return
@@ -794,7 +795,7 @@ def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None, inputs: 
 def torques(A_num: Sequence[Sequence[Fraction]], xi: Sequence[Fraction]) -> list[Fraction]:
     """Joint torques tau = A xi (docs/THEORY.md section 2)."""
     if any(len(row) != len(xi) for row in A_num):
-        raise GRMError(f"{len(xi)} actuator torques given for a matrix with {len(A_num[0]) if A_num else 0} columns")
+        raise GRMError(f"{counted(len(xi), 'actuator torque')} given for a matrix with {counted(len(A_num[0]) if A_num else 0, 'column')}")
     xs = [_exact(v, f"actuator torque {i + 1}") for i, v in enumerate(xi)]
     return [sum((Fraction(a) * b for a, b in zip(row, xs)), Fraction(0)) for row in A_num]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .model import GRMError
+from .words import counted
 
 TOKENS = ("0", "x", "*")
 # matching tries column permutations: a pattern is at most as large as the largest DOF enumerated
@@ -79,7 +80,7 @@ def parse_pattern(text: str, dof: int | None = None) -> Pattern:
     n = len(rows)
     for i, r in enumerate(rows):
         if len(r) != n:
-            raise GRMError(f"--pattern must be square: row {i + 1} has {len(r)} entries, there are {n} rows")
+            raise GRMError(f"--pattern must be square: row {i + 1} has {counted(len(r), 'entry', 'entries')}, there are {counted(n, 'row')}")
     if dof is not None and n != dof:
-        raise GRMError(f"--pattern has {n} rows but --dof is {dof}")
+        raise GRMError(f"--pattern has {counted(n, 'row')} but --dof is {dof}")
     return Pattern(tuple(rows))

@@ -13,6 +13,8 @@ from functools import lru_cache
 from importlib import resources
 from typing import Any
 
+from .words import counted
+
 SCHEMA_FILE = "grm.schema.json"
 # Field order of the messages: the first violation in this order is the one reported.
 _FIELD_ORDER = ("name", "primary", "inputs", "turning_pairs", "gear_pairs", "expected")
@@ -94,11 +96,11 @@ def _describe(err) -> str:
     if sub == defs["turning_pair"]:
         if kw == "type":
             return f"{at}: expected a list [pivot, link, axis], {_got(v)}"
-        return f"{at}: expected [pivot, link, axis] (3 items), got {len(v)} items"
+        return f"{at}: expected [pivot, link, axis] (3 items), got {counted(len(v), 'item')}"
     if sub == defs["gear_pair"]:
         if kw == "type":
             return f"{at}: expected a list [j, k] of 2 link numbers, {_got(v)}"
-        return f"{at}: expected 2 link numbers [j, k], got {len(v)} items"
+        return f"{at}: expected 2 link numbers [j, k], got {counted(len(v), 'item')}"
     field = path[0] if len(path) == 1 else None
     if kw == "type" and field in ("primary", "inputs"):
         return f"{at}: expected a list of link ids, {_got(v)}"

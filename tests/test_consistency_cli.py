@@ -52,3 +52,40 @@ def test_jump_over_is_the_list_and_jump_over_capable_the_flag(tmp_path_factory, 
     designed = json.loads(ok("design", "--pattern", "x x x / 0 x x / 0 0 x", "--db", db, "--format", "json",
                              "--fields", "key,jump_over").stdout)
     assert designed and all(isinstance(m["jump_over"], list) for m in designed)
+
+
+def test_bare_command_prints_help_and_exits_0():
+    r = invoke()
+    assert r.exit_code == 0 and r.stderr == ""
+    assert r.stdout.startswith("Usage: ") and "Commands:" in r.stdout and "analyze" in r.stdout
+
+
+def test_unknown_command_suggests_the_near_ones():
+    assert "did you mean 'list'?" in assert_one_line_error(invoke("lst"), "no such command 'lst'")
+    assert "did you mean 'export'?" in assert_one_line_error(invoke("exp"), "no such command 'exp'")
+    assert "did you mean 'verify'?" in assert_one_line_error(invoke("verfy"), "no such command")
+    assert "did you mean" not in assert_one_line_error(invoke("zzzz"), "no such command 'zzzz'", "--help")
+
+
+def test_one_is_singular(tmp_path, tmp_path_factory):
+    one = tmp_path / "one.json"  # 1 DOF, 3 links: one gear pair
+    one.write_text(json.dumps({"primary": [0, 1], "inputs": [2], "turning_pairs": [[0, 1, "a"], [0, 2, "b"]],
+                               "gear_pairs": [[2, 1]]}))
+    assert "3 links, 1 gear pair\n" in ok("analyze", one).stdout
+    two = tmp_path / "two.json"
+    two.write_text(json.dumps({"primary": [0, 1], "inputs": [1, 2], "turning_pairs": [[0, 1, "a"], [0, 2, "b"]],
+                               "gear_pairs": [[2, 1]]}))
+    assert_one_line_error(invoke("analyze", two), "a 1-DOF GRM needs 1 input, got 2")
+    short = tmp_path / "short.json"
+    short.write_text(json.dumps({"primary": [0, 1], "inputs": [1], "turning_pairs": [[0]], "gear_pairs": []}))
+    assert_one_line_error(invoke("analyze", short), "expected [pivot, link, axis] (3 items), got 1 item")
+    r = invoke("evaluate", one, "--ratio", "e_1_2=3", "--torque", "1,2")
+    assert_one_line_error(r, "--torque needs 1 value (one per input [2]), got 2")
+    db = tmp_path / "a.sqlite"
+    out = ok("enumerate", "--dof", "1", "--max-links", "2", "--db", db).stdout
+    assert "1 candidate," in out and "1 distinct GRM (" in out
+    assert ok("list", "--db", db).stderr == "1 GRM\n"
+    assert ok("verify", "--db", db).stdout.startswith("verified 1 GRM:")
+    assert_one_line_error(invoke("list", "--db", db, "--pattern", "x", "--dof", "2"), "--pattern has 1 row but --dof is 2")
+    assert ok("design", "--pattern", "x x x / 0 x x / 0 0 x", "--db", built_db(tmp_path_factory, 3, 9),
+              "--max-links", "7").stdout.startswith("1 GRM realises")

@@ -5,6 +5,7 @@ import click
 
 from ..analysis import analyse_grm, pretty_matrix
 from ..model import example_names, load_example
+from ..words import counted
 from .common import emit_json, format_option, read_grm
 
 
@@ -49,7 +50,7 @@ def analyze_command(file, example, db, published_only, fmt):
     if fmt == "json":
         emit_json(rep)
         return
-    click.echo(f"{rep['name'] or file}: valid {rep['dof']}-DOF GRM, {rep['links']} links, {rep['gear_pairs']} gear pairs")
+    click.echo(f"{rep['name'] or file}: valid {rep['dof']}-DOF GRM, {rep['links']} links, {counted(rep['gear_pairs'], 'gear pair')}")
     click.echo(f"key: {rep['key']}")
     click.echo("canonical form: " + ", ".join(f"{a}-{b} ({lab})" for a, b, lab in rep["canonical_form"]["turning_pairs"]))
     click.echo(f"inputs (columns): {', '.join(map(str, rep['inputs']))}")
@@ -85,7 +86,7 @@ def analyze_command(file, example, db, published_only, fmt):
         listed = len(a["same_pattern"])
         more = f" ({listed} of {a['same_pattern_total']} listed by --format json)" if listed < a["same_pattern_total"] else ""
         click.echo(f"atlas: {'in the atlas as ' + a['atlas_key'] if a['in_atlas'] else 'not in the atlas'}; "
-                   f"{a['same_pattern_total']} atlas GRMs share its pattern {rep['pattern']}{more}")
+                   f"{counted(a['same_pattern_total'], 'atlas GRM')} {'shares' if a['same_pattern_total'] == 1 else 'share'} its pattern {rep['pattern']}{more}")
 
 
 COMMANDS = [analyze_command]

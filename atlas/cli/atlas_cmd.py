@@ -9,6 +9,7 @@ import time
 import click
 
 from ..model import GRMError
+from ..words import counted
 from .common import MAX_LIMIT, bounded, emit_json
 from .output import Column, Schema, field, fields_option, format_option, n_of_m, write_records
 
@@ -68,7 +69,7 @@ def make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit
     dofs = parse_dof(dof) if dof is not None else None
     pat = parse_pattern(pattern) if pattern is not None else None
     if pat is not None and dofs and pat.dof not in dofs:
-        raise GRMError(f"--pattern has {pat.dof} rows but --dof is {dof}")
+        raise GRMError(f"--pattern has {counted(pat.dof, 'row')} but --dof is {dof}")
     if unit is not None:
         from .. import units as catalogue
 
@@ -497,11 +498,11 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
             emit_json(summary)
         else:
             click.echo(
-                f"{summary['cut_repeated_input'] + summary['cut_singular']} multisets cut while generated "
+                f"{counted(summary['cut_repeated_input'] + summary['cut_singular'], 'multiset')} cut while generated "
                 f"({summary['cut_repeated_input']} repeat a direct drive, {summary['cut_singular']} structurally singular); "
-                f"{summary['candidates']} candidates, {summary['invalid_singular']} singular, "
-                f"{summary['invalid_repeated_input']} with a repeated input, {summary['duplicates_removed']} duplicates removed: "
-                f"{summary['distinct']} distinct GRMs ({summary['new']} new, {summary['already_present']} already present) "
+                f"{counted(summary['candidates'], 'candidate')}, {summary['invalid_singular']} singular, "
+                f"{summary['invalid_repeated_input']} with a repeated input, {counted(summary['duplicates_removed'], 'duplicate')} removed: "
+                f"{counted(summary['distinct'], 'distinct GRM')} ({summary['new']} new, {summary['already_present']} already present) "
                 f"in {elapsed:.1f} s -> {summary['database']}"
             )
     except (KeyboardInterrupt, _Terminated):
@@ -574,7 +575,7 @@ LIST = Schema([
 ], default=["key", "dof", "links", "gear_pairs", "jointed", "jump_over_capable", "pattern", "units"])
 
 
-def count_note(store, f, shown: int, noun: str = "GRMs") -> str:
+def count_note(store, f, shown: int, noun: str = "GRM") -> str:
     """'N GRMs', or 'N of M GRMs' when --limit cut the list (M counted without the limit)."""
     from ..store import atlas as A
 
@@ -683,7 +684,7 @@ def show_command(key, db, fmt):
         emit_json(obj)
         return
     g = rec.graph
-    click.echo(f"GRM {rec.key}: {rec.dof} DOF, {rec.links} links, {rec.gear_pairs} gear pairs, "
+    click.echo(f"GRM {rec.key}: {rec.dof} DOF, {rec.links} links, {counted(rec.gear_pairs, 'gear pair')}, "
                f"{'jointed' if rec.jointed else 'disjointed'}{', jump-over capable' if rec.jump_over_capable else ''}")
     click.echo(f"primary chain: {g['primary']}   inputs (columns): {g['inputs']}")
     click.echo("turning pairs: " + ", ".join(f"{a}-{b} ({lab})" for a, b, lab in g["turning_pairs"]))
@@ -750,7 +751,7 @@ def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
     else:
         for p in problems:
             click.echo(p)
-        click.echo(f"verified {n} GRMs: {'everything stored re-derives' if not problems else f'{len(problems)} with differences'}")
+        click.echo(f"verified {counted(n, 'GRM')}: {'everything stored re-derives' if not problems else f'{len(problems)} with differences'}")
     if problems:
         sys.exit(1)
 

@@ -8,6 +8,7 @@ import click
 
 from ..exprs import NUMBER_HELP, shown
 from ..model import GRMError, example_names, load_example
+from ..words import counted
 from .atlas_cmd import MAX_LINKS, db_option
 from .common import MAX_LIMIT, bounded, emit_json, read_grm
 from .output import Schema, field, fields_option, format_option, n_of_m, write_records
@@ -61,7 +62,7 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
         matches = matches[:limit]
     if note:
         click.echo(f"grm-atlas: note: {note}", err=True)
-    summary = f"{n_of_m(len(matches), total, 'GRMs')} realise {pat}" + (f" (atlas complete up to {have} links)" if have else "")
+    summary = f"{n_of_m(len(matches), total, 'GRM')} {'realises' if total == 1 else 'realise'} {pat}" + (f" (atlas complete up to {have} links)" if have else "")
     if fmt != "text":
         write_records((m.to_json() for m in matches), cols, fmt)
         click.echo(summary, err=True)
@@ -148,7 +149,7 @@ def evaluate_command(target, example, ratios, torque, db, fmt):
     if torque is not None:
         parts = torque.split(",")
         if len(parts) != len(inputs):
-            raise GRMError(f"--torque needs {len(inputs)} values (one per input {inputs}), got {len(parts)}")
+            raise GRMError(f"--torque needs {counted(len(inputs), 'value')} (one per input {inputs}), got {len(parts)}")
         tau = torques(num, [parse_number(t, f"--torque of input {i}") for t, i in zip(parts, inputs)])
     jos = find_jump_overs(M, inputs)
     holds = []

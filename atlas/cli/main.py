@@ -8,6 +8,7 @@ command's own).
 """
 from __future__ import annotations
 
+import difflib
 import importlib
 import sys
 
@@ -60,6 +61,15 @@ def load(name: str) -> click.Command:
 class AtlasGroup(click.Group):
     def list_commands(self, ctx):
         return sorted(set(self.commands) | set(LAZY))
+
+    def resolve_command(self, ctx, args):
+        name = args[0] if args else None
+        if name is not None and not name.startswith("-") and self.get_command(ctx, name) is None:
+            names = self.list_commands(ctx)
+            near = [n for n in names if n.startswith(name)] or difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+            hint = f"; did you mean {' or '.join(repr(n) for n in near)}?" if near else ""
+            raise click.UsageError(f"no such command {name!r}{hint} (grm-atlas --help lists them)", ctx)
+        return super().resolve_command(ctx, args)
 
     def get_command(self, ctx, name):
         cmd = self.commands.get(name)
@@ -115,10 +125,13 @@ class AtlasGroup(click.Group):
         sys.exit(rv if isinstance(rv, int) else 0)
 
 
-@click.group(cls=AtlasGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=AtlasGroup, invoke_without_command=True, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="grm-atlas")
-def cli():
+@click.pass_context
+def cli(ctx):
     """Geared robot manipulators: unit atlas, structure matrices and jump-over design."""
+    if ctx.invoked_subcommand is None:  # bare `grm-atlas`: the help, as asked for, not an error
+        click.echo(ctx.get_help())
 
 
 def main():  # console-script entry point

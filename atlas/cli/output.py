@@ -18,6 +18,7 @@ from typing import Any, Callable, Iterable, Sequence
 import click
 
 from ..model import GRMError
+from ..words import counted
 
 FORMATS = ("table", "json", "jsonl", "csv", "tsv")
 
@@ -165,5 +166,5 @@ def table_text(head: Sequence[str], rows: Sequence[Sequence[str]], numeric: Sequ
 
 
 def n_of_m(shown: int, total: int, noun: str) -> str:
-    """'5 of 144 GRMs' when a limit cut the list, else '144 GRMs'."""
-    return f"{shown} of {total} {noun}" if shown < total else f"{total} {noun}"
+    """'5 of 144 GRMs' when a limit cut the list, else '144 GRMs' ('1 GRM'); ``noun`` singular."""
+    return f"{shown} of {counted(total, noun)}" if shown < total else counted(total, noun)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .common import bounded, emit_json
+from ..words import counted
 from .output import Schema, field, fields_option, format_option, write_records
 
 
@@ -49,8 +50,8 @@ def units_command(fmt, fields, extended, derive_, max_links, jointed):
         return
     for r in results:
         rules = "JU rules" if r.kind == "JU" else ("extended rules" if r.extended else "published rules")
-        click.echo(f"{r.kind}, up to {r.max_links} links, {rules}: {r.candidates} candidate gear sets, "
-                   f"{len(r.derived)} units derived")
+        click.echo(f"{r.kind}, up to {r.max_links} links, {rules}: {counted(r.candidates, 'candidate gear set')}, "
+                   f"{counted(len(r.derived), 'unit')} derived")
         click.echo("  matched: " + (", ".join(r.matched) or "none"))
         if r.missing:
             click.echo("  catalogue units not derived: " + ", ".join(r.missing))

@@ -32,6 +32,7 @@ from ..compose import Disjointed, compose, item_from_json, item_to_json
 from ..exprs import parse, ratio_name, sample_value
 from ..kinematics import tsai_numeric
 from ..model import GRM, GRMError
+from ..words import counted
 from .db import dumps
 from .models import GRMRow, Run
 
@@ -306,7 +307,7 @@ def verify_runs(session, runs: list[Run]) -> list[str]:
         s, p = json.loads(r.stats), json.loads(r.params)
         label = f"run {r.id} ({run_command_line(r)})"
         if "new" in s and per_run.get(r.id, 0) != s["new"]:
-            out.append(f"{label}: recorded {s['new']} new GRMs, {per_run.get(r.id, 0)} GRMs name it as their first run")
+            out.append(f"{label}: recorded {counted(s['new'], 'new GRM')}, {counted(per_run.get(r.id, 0), 'GRM')} name it as their first run")
         if "distinct" not in s or p.get("units") not in RUN_UNIT_SETS:
             continue
         allowed = {u.name for u in catalogue.units(extended=p["units"] == "extended")}
