@@ -89,3 +89,20 @@ def test_one_is_singular(tmp_path, tmp_path_factory):
     assert_one_line_error(invoke("list", "--db", db, "--pattern", "x", "--dof", "2"), "--pattern has 1 row but --dof is 2")
     assert ok("design", "--pattern", "x x x / 0 x x / 0 0 x", "--db", built_db(tmp_path_factory, 3, 9),
               "--max-links", "7").stdout.startswith("1 GRM realises")
+
+
+def test_one_links_range_and_one_dof_form(tmp_path_factory):
+    db = built_db(tmp_path_factory, 3, 9)
+    for cmd in (["list", "--db", db], ["export", "--db", db], ["verify", "--db", db], ["report", "--out", "r", "--db", db],
+                ["design", "--pattern", "x", "--db", db], ["enumerate", "--dof", "1", "--db", db]):
+        for opt in ("--max-links", "--links"):
+            if opt == "--links" and cmd[0] in ("design", "enumerate"):
+                continue
+            for bad in ("1", "41"):
+                assert_one_line_error(invoke(*cmd, opt, bad), f"'{opt}'", "2<=x<=40")
+    assert ok("list", "--db", db, "--max-links", "40").stderr == "49 GRMs\n"
+    pat = ("design", "--pattern", "x x x / 0 x x / 0 0 x", "--db", db, "--format", "json")
+    want = ok(*pat).stdout
+    assert json.loads(want) and ok(*pat, "--dof", "3").stdout == ok(*pat, "--dof", "2-3").stdout == want
+    assert_one_line_error(invoke(*pat, "--dof", "1-2"), "--pattern has 3 rows but --dof is 1-2")
+    assert_one_line_error(invoke(*pat, "--dof", "x"), "--dof must be N or N-M")

@@ -39,14 +39,17 @@ def quiet_option(f):
     return click.option("--quiet", "-q", is_flag=True, help="No progress bar on stderr.")(f)
 
 
-MAX_LINKS = 1000  # filters only: enumerate goes to 40
+# the links of an atlas GRM: enumerate builds 2..40, so --links and --max-links take that range in
+# every command (a filter outside it could only find nothing)
+MIN_LINKS, MAX_LINKS = 2, 40
+LINKS = bounded(MIN_LINKS, MAX_LINKS)
 
 
 def filter_options(f):
     opts = [
         click.option("--dof", "dof", default=None, metavar="N|N-M", help="Degrees of freedom."),
-        click.option("--links", type=bounded(1, MAX_LINKS), default=None, help="Exactly this many links."),
-        click.option("--max-links", type=bounded(1, MAX_LINKS), default=None, help="At most this many links."),
+        click.option("--links", type=LINKS, default=None, help="Exactly this many links."),
+        click.option("--max-links", type=LINKS, default=None, help="At most this many links."),
         click.option("--unit", default=None, metavar="NAME", help="Uses this unit in some decomposition (e.g. JU-3)."),
         click.option("--jointed/--disjointed", "jointed", default=None, help="Only jointed (or only disjointed) GRMs."),
         click.option("--jump-over/--no-jump-over", "jump_over", default=None, help="Only jump-over capable (or not)."),
@@ -407,7 +410,7 @@ def _end_interrupted(store, run_id, stats, parts, done: bool) -> None:
 
 @click.command("enumerate")
 @click.option("--dof", "dof", required=True, metavar="N|N-M", help="Degrees of freedom (a number or a range).")
-@click.option("--max-links", type=bounded(2, 40), required=True, help="Largest number of links.")
+@click.option("--max-links", type=LINKS, required=True, help="Largest number of links.")
 @click.option("--units", "unit_set", type=click.Choice(["published", "extended", "derived", "derived-extended"]), default="published", show_default=True,
               help="Unit set: the published tables, with the extended units, or derived from the rules.")
 @click.option("--jointed", type=click.Choice(["any", "none", "only"]), default="any", show_default=True,  # enumerate.JOINTED_CHOICES

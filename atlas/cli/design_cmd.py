@@ -9,7 +9,7 @@ import click
 from ..exprs import NUMBER_HELP, shown
 from ..model import GRMError, example_names, load_example
 from ..words import counted
-from .atlas_cmd import MAX_LINKS, db_option
+from .atlas_cmd import LINKS, db_option
 from .common import MAX_LIMIT, bounded, emit_json, read_grm
 from .output import Schema, field, fields_option, format_option, n_of_m, write_records
 
@@ -25,8 +25,8 @@ DESIGN = Schema([
 
 @click.command("design")
 @click.option("--pattern", required=True, metavar="P", help="Target pattern, e.g. 'x x x / 0 0 x / 0 x 0'.")
-@click.option("--max-links", type=bounded(2, MAX_LINKS), default=None, help="Largest GRM to consider.")
-@click.option("--dof", type=bounded(1, 12), default=None, help="DOF (must equal the pattern's rows).")
+@click.option("--max-links", type=LINKS, default=None, help="Largest GRM to consider.")
+@click.option("--dof", default=None, metavar="N|N-M", help="Degrees of freedom, as for enumerate and list (must hold the pattern's rows).")
 @click.option("--limit", type=bounded(1, MAX_LIMIT), default=None, help="At most this many GRMs (the count line says N of M).")
 @db_option
 @format_option(default="text", extra=("text",))
@@ -37,11 +37,14 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
     --format text (the default) prints each match with its conditions and decompositions; the
     record formats print one row per match (the count line goes to stderr)."""
     from ..design import design
+    from ..enumerate import parse_dof
     from ..pattern import parse_pattern
     from ..store import atlas as A
     from ..store.db import open_store
 
-    pat = parse_pattern(pattern, dof)
+    pat = parse_pattern(pattern)
+    if dof is not None and pat.dof not in parse_dof(dof):
+        raise GRMError(f"--pattern has {counted(pat.dof, 'row')} but --dof is {dof}")
     cols = DESIGN.select(fields) if fmt != "text" else None
     if fmt == "text" and fields is not None:
         raise click.UsageError("--fields chooses the columns of a record format: add --format table, json, jsonl, csv or tsv")
