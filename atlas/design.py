@@ -133,8 +133,34 @@ def _fits(p: str, state: str) -> bool:
     return p == "*" or (p == "0" and state != "x") or (p == "x" and state != "0")
 
 
+def _order(m: Match):
+    return (m.record.links, len(m.conditions), m.record.key)
+
+
 def design(records: Iterable[GRMRecord], pat: Pattern) -> list[Match]:
     """Every record that can realise the pattern, smallest first (links, conditions, key)."""
     out = [m for m in (match_record(r, pat) for r in records) if m is not None]
-    out.sort(key=lambda m: (m.record.links, len(m.conditions), m.record.key))
+    out.sort(key=_order)
     return out
+
+
+def design_first(records: Iterable[GRMRecord], pat: Pattern, limit: int) -> tuple[list[Match], int, bool]:
+    """The first ``limit`` of :func:`design` (the same matches in the same order), matching only
+    as far as they need: ``records`` in non-decreasing number of links (as the store's query
+    gives them), the search stops at the first size beyond one by which ``limit`` matches were
+    found (the order is by links first). Returns (matches, how many were found, whether every
+    record was matched)."""
+    out: list[Match] = []
+    size = None
+    for r in records:
+        if size is not None and r.links < size:
+            raise ValueError("design_first needs the records in non-decreasing number of links")
+        if size is not None and r.links > size and len(out) >= limit:
+            out.sort(key=_order)
+            return out[:limit], len(out), False
+        size = r.links
+        m = match_record(r, pat)
+        if m is not None:
+            out.append(m)
+    out.sort(key=_order)
+    return out[:limit], len(out), True

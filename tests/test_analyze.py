@@ -56,12 +56,12 @@ def invoke(args, input=None):
     return _runner().invoke(cli, args, input=input)
 
 
-def analyze_json(args, input=None) -> dict:
-    """`grm-atlas analyze --format json ARGS`: must succeed cleanly; the parsed report."""
+def analyze_json(args, input=None, stderr: str = "") -> dict:
+    """`grm-atlas analyze --format json ARGS`: must succeed cleanly (stderr as given); the parsed report."""
     r = invoke(["analyze", "--format", "json", *args], input=input)
     assert r.exit_code == 0, (r.exit_code, r.stderr, r.exception)
     assert r.exception is None or (isinstance(r.exception, SystemExit) and r.exception.code in (0, None))
-    assert r.stderr == ""
+    assert r.stderr == stderr
     return json.loads(r.stdout)
 
 
@@ -805,7 +805,10 @@ def test_db_paper_grm_is_in_the_atlas(small_atlas, name):
 def test_db_grm_outside_the_atlas(small_atlas):
     rec = next(r for r in atlas3() if r.links == 10)
     doc, _, _ = disguise(rec.graph, random.Random(5))
-    rep = analyze_json(["-", "--db", str(small_atlas)], input=json.dumps(doc))
+    # the atlas is complete up to 9 links: analyze says so (as design does)
+    note = ("grm-atlas: note: the atlas holds 3-DOF GRMs only up to 9 links: run "
+            "`grm-atlas enumerate --dof 3 --max-links 10` to search up to 10\n")
+    rep = analyze_json(["-", "--db", str(small_atlas)], input=json.dumps(doc), stderr=note)
     a = rep["atlas"]
     assert rep["key"] == rec.key
     assert a["in_atlas"] is False and a["atlas_key"] is None and rec.key not in a["same_pattern"]

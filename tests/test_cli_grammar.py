@@ -139,7 +139,8 @@ def test_list_and_export_say_n_of_m(db310, all310):
     pat = ["--pattern", "x x x / 0 x x / 0 x 0"]
     m = len(json.loads(ok("list", "--db", db310, *pat, "--format", "json").stdout))
     assert m > 3
-    assert ok("list", "--db", db310, *pat, "--limit", "3").stderr == f"3 of {m} GRMs\n"
+    err = ok("list", "--db", db310, *pat, "--limit", "3").stderr.splitlines()
+    assert err[-1] == f"3 of {m} GRMs" and "structural zeros only" in err[0] and len(err) == 2
     r = ok("export", "--db", db310, "--limit", "3", "--jointed")
     assert len(json.loads(r.stdout)) == 3 and r.stderr == f"exported 3 of {sum(g['jointed'] for g in all310)} GRMs\n"
     assert ok("export", "--db", db310, "--links", "9").stderr == ""
@@ -148,10 +149,15 @@ def test_list_and_export_say_n_of_m(db310, all310):
 def test_design_says_n_of_m(db310):
     full = json.loads(ok("design", "--pattern", PATTERN, "--db", db310, "--format", "json").stdout)
     assert len(full) >= 2
+    # --limit stops the search after the size that gave the limit's matches: at least those are known
+    first = sum(m["links"] == full[0]["links"] for m in full)
+    said = f"1 of at least {first} GRMs realise {PATTERN}" if first > 1 else f"1 GRM realises {PATTERN} (--limit 1 stopped"
     r = ok("design", "--pattern", PATTERN, "--db", db310, "--limit", "1")
-    assert r.stdout.splitlines()[0].startswith(f"1 of {len(full)} GRMs realise {PATTERN}")
+    assert r.stdout.splitlines()[0].startswith(said)
     r = ok("design", "--pattern", PATTERN, "--db", db310, "--limit", "1", "--format", "json")
-    assert json.loads(r.stdout) == full[:1] and r.stderr.startswith(f"1 of {len(full)} GRMs realise")
+    assert json.loads(r.stdout) == full[:1] and r.stderr.startswith(said)
+    r = ok("design", "--pattern", PATTERN, "--db", db310, "--limit", str(len(full) + 1), "--format", "json")
+    assert json.loads(r.stdout) == full and r.stderr.startswith(f"{len(full)} GRMs realise")
     r = ok("design", "--pattern", PATTERN, "--db", db310)
     assert r.stdout.splitlines()[0].startswith(f"{len(full)} GRMs realise")
 

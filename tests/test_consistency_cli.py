@@ -106,3 +106,54 @@ def test_one_links_range_and_one_dof_form(tmp_path_factory):
     assert json.loads(want) and ok(*pat, "--dof", "3").stdout == ok(*pat, "--dof", "2-3").stdout == want
     assert_one_line_error(invoke(*pat, "--dof", "1-2"), "--pattern has 3 rows but --dof is 1-2")
     assert_one_line_error(invoke(*pat, "--dof", "x"), "--dof must be N or N-M")
+
+
+def test_design_limit_stops_early_with_the_same_order(tmp_path_factory, monkeypatch):
+    from atlas import design as D
+    from atlas.pattern import parse_pattern
+    from atlas.store import atlas as A
+    from atlas.store.db import open_store
+
+    store = open_store(str(built_db(tmp_path_factory, 3, 9)))
+    recs = [A.row_to_record(r) for r in A.query(store, A.Filters(dof=(3,)))]
+    store.close()
+    pat = parse_pattern("x x x / 0 x x / 0 * x")
+    full = D.design(recs, pat)
+    assert len(full) > 5 and [m.record.links for m in full] == sorted(m.record.links for m in full)
+    calls = []
+    real = D.match_record
+    monkeypatch.setattr(D, "match_record", lambda r, p: calls.append(r.key) or real(r, p))
+    for n in range(1, len(full) + 2):
+        calls.clear()
+        got, found, complete = D.design_first(recs, pat, n)
+        assert [m.record.key for m in got] == [m.record.key for m in full[:n]]
+        assert [m.conditions for m in got] == [m.conditions for m in full[:n]]
+        size = full[min(n, len(full)) - 1].record.links
+        assert complete == (size == recs[-1].links)
+        if not complete:  # matched only up to the size of the n-th match
+            assert len(calls) == sum(r.links <= size for r in recs) < len(recs) and found >= n
+
+
+def test_list_and_analyze_say_what_the_atlas_lacks(tmp_path_factory):
+    db = built_db(tmp_path_factory, 3, 9)
+    r = ok("list", "--db", db, "--pattern", "x x x / 0 0 x / 0 x 0")
+    assert r.stderr.splitlines() == [
+        "grm-atlas: note: --pattern matches structural zeros only: `grm-atlas design --pattern 'x x x / 0 0 x / 0 x 0'` "
+        "also finds the GRMs whose entries gear-ratio conditions make zero", "0 GRMs"]
+    designed = json.loads(ok("design", "--pattern", "x x x / 0 0 x / 0 x 0", "--db", db, "--format", "json").stdout)
+    assert len(designed) > 0  # what list cannot find
+    assert "structural zeros only" in ok("list", "--help").stdout
+    assert ok("list", "--db", db, "--pattern", "x x x / x x x / x x x").stderr == "0 GRMs\n"  # no 0: nothing to say
+    r = ok("list", "--db", db, "--dof", "4")
+    assert r.stderr.splitlines() == ["grm-atlas: note: the atlas holds no complete 4-DOF enumeration: run "
+                                     "`grm-atlas enumerate --dof 4 --max-links 10`", "0 GRMs"]
+    r = ok("list", "--db", db, "--dof", "3", "--max-links", "11")
+    assert r.stderr.splitlines()[0] == ("grm-atlas: note: the atlas holds 3-DOF GRMs only up to 9 links: run "
+                                        "`grm-atlas enumerate --dof 3 --max-links 11` to search up to 11")
+    assert ok("list", "--db", db, "--dof", "3").stderr == "49 GRMs\n"
+    one = built_db(tmp_path_factory, 1, 4)
+    r = ok("analyze", "--example", "fig1", "--db", one)
+    assert ("grm-atlas: note: the atlas holds no complete 3-DOF enumeration: run "
+            "`grm-atlas enumerate --dof 3 --max-links 9`") in r.stderr.splitlines()
+    r = ok("analyze", "--example", "fig1", "--db", db)
+    assert "note" not in r.stderr and "atlas: in the atlas" in r.stdout

@@ -19,7 +19,10 @@ def atlas_place(rep: dict, db: str) -> dict:
     from ..store import atlas as A
     from ..store.db import open_store
 
+    from .atlas_cmd import coverage_notes, echo_notes
+
     store = open_store(db)
+    echo_notes(coverage_notes(store, (rep["dof"],), rep["links"]))
     rec = A.find_key(store, rep["key"])
     f = A.Filters(dof=(rep["dof"],), pattern=parse_pattern(rep["pattern"]), limit=SAME_PATTERN_LIMIT)
     same = [r.key for r in A.query(store, f)]

@@ -53,7 +53,9 @@ def filter_options(f):
         click.option("--unit", default=None, metavar="NAME", help="Uses this unit in some decomposition (e.g. JU-3)."),
         click.option("--jointed/--disjointed", "jointed", default=None, help="Only jointed (or only disjointed) GRMs."),
         click.option("--jump-over/--no-jump-over", "jump_over", default=None, help="Only jump-over capable (or not)."),
-        click.option("--pattern", default=None, metavar="P", help="Structure-matrix pattern, e.g. 'x x x / 0 * x / 0 x 0'."),
+        click.option("--pattern", default=None, metavar="P",
+                     help="Structure-matrix pattern, e.g. 'x x x / 0 * x / 0 x 0'. A 0 matches structural zeros only; "
+                          "`design --pattern` also finds the entries that gear-ratio conditions make zero."),
         click.option("--limit", type=bounded(1, MAX_LIMIT), default=None,
                      help="At most this many GRMs (the count line says N of M when it cuts)."),
     ]
@@ -78,6 +80,27 @@ def make_filters(dof, links, max_links, unit, jointed, jump_over, pattern, limit
 
         catalogue.get(unit)  # unknown unit name: a clear error
     return A.Filters(dofs, links, max_links, unit, jointed, jump_over, pat, limit)
+
+
+def coverage_notes(store, dofs, links: int | None = None) -> list[str]:
+    """What the atlas lacks to answer for these DOFs (up to ``links`` links): a DOF no finished
+    enumeration covers, or one covered only to fewer links. Each says how to build it."""
+    have = A.max_links_by_dof(store)
+    out = []
+    for d in dofs:
+        h = have.get(d)
+        if h is None:
+            out.append(f"the atlas holds no complete {d}-DOF enumeration: run "
+                       f"`grm-atlas enumerate --dof {d} --max-links {links or d + 6}`")
+        elif links is not None and links > h:
+            out.append(f"the atlas holds {d}-DOF GRMs only up to {h} links: run "
+                       f"`grm-atlas enumerate --dof {d} --max-links {links}` to search up to {links}")
+    return out
+
+
+def echo_notes(notes) -> None:
+    for n in notes:
+        click.echo(f"grm-atlas: note: {n}", err=True)
 
 
 class NullBar:
@@ -601,6 +624,10 @@ def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit
     cols = LIST.select(fields)
     store = open_store(db)
     warn_incomplete(store)
+    echo_notes(coverage_notes(store, f.dof or (), links or max_links))
+    if f.pattern is not None and any("0" in row for row in f.pattern.rows):
+        echo_notes([f"--pattern matches structural zeros only: `grm-atlas design --pattern '{f.pattern}'` also "
+                    "finds the GRMs whose entries gear-ratio conditions make zero"])
     n = write_records((A.row_to_record(r) for r in A.query(store, f)), cols, fmt)
     click.echo(count_note(store, f, n), err=True)
 

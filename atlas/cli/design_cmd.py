@@ -9,7 +9,7 @@ import click
 from ..exprs import NUMBER_HELP, shown
 from ..model import GRMError, example_names, load_example
 from ..words import counted
-from .atlas_cmd import LINKS, db_option
+from .atlas_cmd import LINKS, coverage_notes, db_option, echo_notes
 from .common import MAX_LIMIT, bounded, emit_json, read_grm
 from .output import Schema, field, fields_option, format_option, n_of_m, write_records
 
@@ -36,7 +36,7 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
 
     --format text (the default) prints each match with its conditions and decompositions; the
     record formats print one row per match (the count line goes to stderr)."""
-    from ..design import design
+    from ..design import design, design_first
     from ..enumerate import parse_dof
     from ..pattern import parse_pattern
     from ..store import atlas as A
@@ -50,22 +50,23 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
         raise click.UsageError("--fields chooses the columns of a record format: add --format table, json, jsonl, csv or tsv")
     store = open_store(db)
     have = A.max_links_by_dof(store).get(pat.dof)
-    note = None
-    if have is None:
-        note = (f"the atlas holds no complete {pat.dof}-DOF enumeration: run "
-                f"`grm-atlas enumerate --dof {pat.dof} --max-links {max_links or pat.dof + 6}`")
-    elif max_links is not None and max_links > have:
-        note = (f"the atlas holds {pat.dof}-DOF GRMs only up to {have} links: run "
-                f"`grm-atlas enumerate --dof {pat.dof} --max-links {max_links}` to search up to {max_links}")
+    notes = coverage_notes(store, (pat.dof,), max_links)
     f = A.Filters(dof=(pat.dof,), max_links=max_links, pattern=None)
     recs = (A.row_to_record(r) for r in A.query(store, f))
-    matches = design(recs, pat)
-    total = len(matches)
     if limit:
-        matches = matches[:limit]
-    if note:
-        click.echo(f"grm-atlas: note: {note}", err=True)
-    summary = f"{n_of_m(len(matches), total, 'GRM')} {'realises' if total == 1 else 'realise'} {pat}" + (f" (atlas complete up to {have} links)" if have else "")
+        matches, found, complete = design_first(recs, pat, limit)
+    else:
+        matches = design(recs, pat)
+        found, complete = len(matches), True
+    echo_notes(notes)
+    if complete:
+        summary = f"{n_of_m(len(matches), found, 'GRM')} {'realises' if found == 1 else 'realise'} {pat}"
+    elif found > len(matches):  # --limit stopped the search: how many there are is not known
+        summary = f"{len(matches)} of at least {counted(found, 'GRM')} realise {pat}"
+    else:
+        summary = (f"{counted(len(matches), 'GRM')} {'realises' if found == 1 else 'realise'} {pat} "
+                   f"(--limit {limit} stopped the search: there may be more)")
+    summary += f" (atlas complete up to {have} links)" if have else ""
     if fmt != "text":
         write_records((m.to_json() for m in matches), cols, fmt)
         click.echo(summary, err=True)
