@@ -13,8 +13,10 @@ conversions to and from sympy import it when first called).
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
+from typing import Callable
 from math import gcd
 
 from .exprs import symbol
@@ -82,6 +84,25 @@ class FR:
             out.c *= c if sign == 1 else 1 / c
             for fac, e in facs:
                 out = out * (_poly_fr(fac) ** (sign * int(e)))
+        return out
+
+    @staticmethod
+    def from_factored(expr) -> "FR":
+        """An expression already in factored form (a canonical entry text, parsed) as an FR,
+        without factoring again: each sum in it is taken as one irreducible factor, so the
+        result equals :meth:`from_sympy`'s only for such input (the stored texts, which verify
+        checks are canonical). Several times faster: for printing stored entries."""
+        out = FR(Fraction(1))
+        for part in sympy.Mul.make_args(expr):
+            base, e = part.as_base_exp()
+            if part.is_Rational:
+                out = out * FR(Fraction(int(part.p), int(part.q)))
+            elif base.is_Symbol and e.is_Integer:
+                out = out * FR.var(base.name, int(e))
+            elif base.is_Add and e.is_Integer:
+                out = out * (_poly_fr(base) ** int(e))
+            else:  # not a product of integer powers of numbers, symbols and sums
+                return FR.from_sympy(expr)
         return out
 
     # -- arithmetic
@@ -248,19 +269,11 @@ class FR:
     def latex(self) -> str:
         """:meth:`text` as LaTeX: the same factors in the same order, ratios as e_{k,j}, a
         denominator as a fraction."""
-        if self.c == 0:
-            return "0"
-        lone = self._lone_sum()
-        if lone is not None:
-            return _poly_latex(lone)
-        num = [t for _, t in sorted((_fac_text(p, e), _fac_latex(p, e)) for p, e in self.f.items() if e > 0)]
-        den = [t for _, t in sorted((_fac_text(p, -e), _fac_latex(p, -e)) for p, e in self.f.items() if e < 0)]
-        a, b = self.c.numerator, self.c.denominator
-        sign = "-" if a < 0 else ""
-        a = abs(a)
-        top = " ".join(([str(a)] if a != 1 or not num else []) + num)
-        bottom = " ".join(([str(b)] if b != 1 else []) + den)
-        return sign + (f"\\frac{{{top}}}{{{bottom}}}" if bottom else top)
+        return _markup(self, LATEX)
+
+    def mathml(self) -> str:
+        """:meth:`text` as presentation MathML (the same form as :meth:`latex`)."""
+        return _markup(self, MATHML)
 
     def __repr__(self):
         return f"FR({self.text()})"
@@ -377,28 +390,71 @@ def _fac_text(poly: Poly, e: int) -> str:
     return t if e == 1 else f"{t}**{e}"
 
 
-def _name_latex(name: str) -> str:
-    """A ratio e_k_j as e_{k,j}; other names as they are."""
+@dataclass(frozen=True)
+class Notation:
+    """How :func:`_markup` writes the parts of an entry's canonical form."""
+
+    name: Callable[[str, str], str]  # a ratio e_k_j from (k, j)
+    other: Callable[[str], str]  # any other symbol name
+    number: Callable[[int], str]
+    times: str
+    plus: str
+    minus: str  # between terms
+    neg: str  # in front
+    paren: Callable[[str], str]
+    power: Callable[[str, int], str]
+    frac: Callable[[str, str], str]
+    row: Callable[[str], str] = staticmethod(lambda t: t)  # a group of items
+
+
+LATEX = Notation(
+    name=lambda k, j: f"e_{{{k},{j}}}", other=lambda n: n, number=str, times=" ", plus=" + ", minus=" - ", neg="-",
+    paren=lambda t: f"\\left({t}\\right)", power=lambda t, e: f"{t}^{{{e}}}", frac=lambda a, b: f"\\frac{{{a}}}{{{b}}}",
+)
+MATHML = Notation(
+    name=lambda k, j: f"<msub><mi>e</mi><mrow><mi>{k}</mi><mo>,</mo><mi>{j}</mi></mrow></msub>",
+    other=lambda n: f"<mi>{n}</mi>", number=lambda n: f"<mn>{n}</mn>", times="<mo>&#8290;</mo>",
+    plus="<mo>+</mo>", minus="<mo>&#8722;</mo>", neg="<mo>&#8722;</mo>",
+    paren=lambda t: f"<mrow><mo>(</mo>{t}<mo>)</mo></mrow>", power=lambda t, e: f"<msup>{t}<mn>{e}</mn></msup>",
+    frac=lambda a, b: f"<mfrac><mrow>{a}</mrow><mrow>{b}</mrow></mfrac>", row=lambda t: f"<mrow>{t}</mrow>",
+)
+
+
+def _markup_name(name: str, nt: Notation) -> str:
     parts = name.split("_")
-    return f"e_{{{parts[1]},{parts[2]}}}" if len(parts) == 3 and parts[0] == "e" else name
+    return nt.name(parts[1], parts[2]) if len(parts) == 3 and parts[0] == "e" else nt.other(name)
 
 
-def _poly_latex(poly: Poly) -> str:
+def _markup_poly(poly: Poly, nt: Notation) -> str:
     out = []
     for i, (mono, c) in enumerate(poly):
-        body = " ".join(_name_latex(n) if e == 1 else f"{_name_latex(n)}^{{{e}}}" for n, e in mono)
+        factors = [_markup_name(n, nt) if e == 1 else nt.power(_markup_name(n, nt), e) for n, e in mono]
         a = abs(c)
-        t = str(a) if not body else body if a == 1 else f"{a} {body}"
-        out.append(("-" if c < 0 else "") + t if i == 0 else (" - " if c < 0 else " + ") + t)
-    return "".join(out)
+        t = nt.times.join(([nt.number(a)] if a != 1 or not factors else []) + factors)
+        out.append((nt.neg if c < 0 else "") + t if i == 0 else (nt.minus if c < 0 else nt.plus) + t)
+    return nt.row("".join(out))
 
 
-@lru_cache(maxsize=65536)
-def _fac_latex(poly: Poly, e: int) -> str:
-    t = _poly_latex(poly)
+def _markup_factor(poly: Poly, e: int, nt: Notation) -> str:
+    t = _markup_poly(poly, nt)
     if len(poly) > 1:
-        t = f"\\left({t}\\right)"
-    return t if e == 1 else f"{t}^{{{e}}}"
+        t = nt.paren(t)
+    return t if e == 1 else nt.power(t, e)
+
+
+def _markup(fr: FR, nt: Notation) -> str:
+    """fr's canonical form (FR.text: the same factors in the same order) in a notation."""
+    if fr.c == 0:
+        return nt.number(0)
+    lone = fr._lone_sum()
+    if lone is not None:
+        return _markup_poly(lone, nt)
+    num = [t for _, t in sorted((_fac_text(p, e), _markup_factor(p, e, nt)) for p, e in fr.f.items() if e > 0)]
+    den = [t for _, t in sorted((_fac_text(p, -e), _markup_factor(p, -e, nt)) for p, e in fr.f.items() if e < 0)]
+    a, b = abs(fr.c.numerator), fr.c.denominator
+    top = nt.times.join(([nt.number(a)] if a != 1 or not num else []) + num)
+    bottom = nt.times.join(([nt.number(b)] if b != 1 else []) + den)
+    return nt.row((nt.neg if fr.c < 0 else "") + (nt.frac(top, bottom) if bottom else top))
 
 
 def entry_text(expr) -> str:
@@ -412,7 +468,7 @@ def matrix_latex(rows) -> str:
     the LaTeX of the same factored form. The texts are read with the restricted parser."""
     from .exprs import parse
 
-    body = r" \\ ".join(" & ".join(FR.from_sympy(parse(t)).latex() for t in row) for row in rows)
+    body = r" \\ ".join(" & ".join(FR.from_factored(parse(t)).latex() for t in row) for row in rows)
     return r"\left[\begin{matrix}" + body + r"\end{matrix}\right]"
 
 

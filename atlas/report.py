@@ -16,21 +16,16 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterable
 
-from sympy.printing.mathml import mathml
-
 from .enumerate import GRMRecord
 from .exprs import parse
 from .model import GRM
-
-_SUB = re.compile(r"(<msub><mi>e</mi><mrow><mi>[^<]*</mi>)<mo> </mo>")
-
+from .ratfun import FR
 
 @lru_cache(maxsize=65536)
 def entry_mathml(text: str) -> str:
-    """Presentation MathML of one matrix entry (entries repeat a lot across an atlas: cached)."""
-    body = mathml(parse(text), printer="presentation")
-    body = _SUB.sub(r"\1<mo>,</mo>", body)  # e_{k,j}
-    return body.replace("&InvisibleTimes;", "&#8290;").replace("<mo>-</mo>", "<mo>&#8722;</mo>")  # a minus sign
+    """Presentation MathML of one matrix entry, in the factored form every command prints
+    (FR.mathml; entries repeat a lot across an atlas: cached)."""
+    return FR.from_factored(parse(text)).mathml()
 
 
 def matrix_mathml(rows: list[list[str]]) -> str:

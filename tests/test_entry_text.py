@@ -149,3 +149,17 @@ def test_show_json_gives_gear_pairs_as_list_does(atlas9):
     rec = _show(atlas9, NEGATED)
     listed = {r["key"]: r for r in json.loads(ok("list", "--db", atlas9, "--format", "json").stdout)}
     assert rec["gear_pairs"] == listed[NEGATED]["gear_pairs"] == len(rec["graph"]["gear_pairs"]) == 5
+
+
+def test_report_mathml_is_the_same_factored_form(atlas9):
+    from atlas.report import entry_mathml
+
+    m = entry_mathml(NEGATED_TEXT)
+    assert m.startswith("<mrow><mo>&#8722;</mo><mrow><mo>(</mo>") and m.count("<mo>(</mo>") == 1  # not expanded
+    assert entry_mathml(LONE_TEXT).count("<mo>(</mo>") == 0
+    assert "<mfrac>" in entry_mathml("(e_1_6*e_6_4 - 1)*e_2_8/e_8_7")
+    # every stored entry read back without factoring again gives the factored reading
+    texts = {t for r in json.loads(ok("export", "--db", atlas9, "--format", "json").stdout) for row in r["structure_matrix"] for t in row}
+    for t in texts:
+        fast, full = FR.from_factored(parse(t)), FR.from_sympy(parse(t))
+        assert fast.key() == full.key() and fast.text() == t and fast.mathml() == full.mathml()
