@@ -9,14 +9,14 @@ import sympy
 
 from .canonical import analyse, canonicalize
 from .decompose import DecompositionBudgetError, decompose, undecomposable_links, unitwise_in_file_numbering
-from .exprs import canonical as normal
 from .jumpover import find_jump_overs
 from .kinematics import check_solvable, tsai_matrix
 from .model import GRM
+from .ratfun import entry_text
 
 
 def matrix_text(A) -> list[list[str]]:
-    return [[str(normal(A[r, c])) for c in range(A.cols)] for r in range(A.rows)]
+    return [[entry_text(A[r, c]) for c in range(A.cols)] for r in range(A.rows)]
 
 
 def pattern_of(rows: list[list[str]]) -> str:
@@ -57,6 +57,7 @@ def analyse_grm(grm: GRM, extended: bool = True, limit: int = 100) -> dict:
         else:
             unassigned = u.to_json() if u is not None else None
             note = (u.message() if u is not None else "no decomposition into catalogue units")
+    jump_over = [j.to_json() for j in find_jump_overs(T, list(grm.inputs))]
     return {
         "name": grm.name,
         "valid": True,
@@ -79,7 +80,8 @@ def analyse_grm(grm: GRM, extended: bool = True, limit: int = 100) -> dict:
         "agree": agree if decs else None,
         "pattern": pattern_of(tsai_rows),
         "torque_relation": torque_relation(T, grm),
-        "jump_over": [j.to_json() for j in find_jump_overs(T, list(grm.inputs))],
+        "jump_over": jump_over,
+        "jump_over_capable": bool(jump_over),
     }
 
 
@@ -89,9 +91,9 @@ def torque_relation(A, grm: GRM) -> list[str]:
     for r in range(A.rows):
         terms = []
         for c, inp in enumerate(grm.inputs):
-            e = normal(A[r, c])
-            if e != 0:
-                terms.append(f"({e})*xi_{inp}" if e != 1 else f"xi_{inp}")
+            e = entry_text(A[r, c])
+            if e != "0":
+                terms.append(f"({e})*xi_{inp}" if e != "1" else f"xi_{inp}")
         out.append(f"tau_{r + 1} = " + (" + ".join(terms) if terms else "0"))
     return out
 

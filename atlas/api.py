@@ -340,7 +340,9 @@ class GRM:
         if torque is not None:
             parts = torque.split(",") if isinstance(torque, str) else list(torque)
             if len(parts) != len(inputs):
-                raise GRMError(f"--torque needs {len(inputs)} values (one per input {inputs}), got {len(parts)}")
+                from .words import counted
+
+                raise GRMError(f"--torque needs {counted(len(inputs), 'value')} (one per input {inputs}), got {len(parts)}")
             tau = torques(num, [parse_number(t, f"--torque of input {i}") if isinstance(t, str) else t for t, i in zip(parts, inputs)])
         holds = []
         for j in self._jump_over_objects():
@@ -470,7 +472,9 @@ def filters(dof: int | str | Sequence[int] | None = None, links: int | None = No
     limit = _int_option(limit, "--limit", 1, MAX_LIMIT)
     pat = pattern if isinstance(pattern, Pattern) else (parse_pattern(pattern) if pattern is not None else None)
     if pat is not None and dofs and pat.dof not in dofs:
-        raise GRMError(f"--pattern has {pat.dof} rows but --dof is {dof}")
+        from .words import counted
+
+        raise GRMError(f"--pattern has {counted(pat.dof, 'row')} but --dof is {dof}")
     if unit is not None and check_unit:
         from . import units as catalogue
 
@@ -676,8 +680,11 @@ class Designs:
     stderr note), or None."""
 
     def __init__(self, pattern: "Pattern", matches: list[DesignMatch], total: int, complete_up_to: int | None,
-                 note: str | None = None):
+                 note: str | None = None, complete: bool = True):
         self.pattern, self.matches, self.total, self.complete_up_to, self.note = pattern, matches, total, complete_up_to, note
+        # False when ``limit`` stopped the search early: ``total`` then counts the matches found
+        # before it stopped (at least ``len(matches)``), not all of them
+        self.complete = complete
 
     def __repr__(self):
         return f"<Designs of {self.pattern}: {len(self.matches)} of {self.total}>"
@@ -699,7 +706,7 @@ def design(pattern: "str | Pattern", max_links: int | None = None, dof: int | No
            db: "PathLike | Atlas | None" = None) -> Designs:
     """The atlas GRMs that can realise the structure-matrix pattern, with the gear-ratio
     conditions to impose: ``grm-atlas design``."""
-    from .design import design as design_matches
+    from .design import design as design_matches, design_first
     from .pattern import Pattern, parse_pattern
     from .store import atlas as A
 
@@ -717,14 +724,17 @@ def design(pattern: "str | Pattern", max_links: int | None = None, dof: int | No
             note = (f"the atlas holds {pat.dof}-DOF GRMs only up to {have} links: run "
                     f"`grm-atlas enumerate --dof {pat.dof} --max-links {max_links}` to search up to {max_links}")
         f = A.Filters(dof=(pat.dof,), max_links=max_links, pattern=None)
-        matches = design_matches((A.row_to_record(r) for r in A.query(at.store, f)), pat)
+        recs = (A.row_to_record(r) for r in A.query(at.store, f))
+        if limit:
+            # the first `limit` matches in the same order, matched only as far as they need
+            matches, total, complete = design_first(recs, pat, limit)
+        else:
+            matches = design_matches(recs, pat)
+            total, complete = len(matches), True
     finally:
         if own:
             at.close()
-    total = len(matches)
-    if limit:
-        matches = matches[:limit]
-    return Designs(pat, [DesignMatch(m) for m in matches], total, have, note)
+    return Designs(pat, [DesignMatch(m) for m in matches], total, have, note, complete)
 
 
 class GearTrains(_RecordOf):

@@ -39,7 +39,8 @@ from .exprs import canonical, parse_number, sample_value, symbol
 from .kinematics import det_numeric
 from .lazy import lazy_module
 from .model import GRMError
-from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms, factor_text
+from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms, entry_text, factor_text
+from .words import counted
 
 sympy = lazy_module("sympy")  # imported at first use: the enumerator runs without it
 
@@ -476,7 +477,7 @@ def _iter_jump_overs(A: sympy.Matrix, inputs: Sequence[int]) -> Iterator[JumpOve
     if A.rows != A.cols:
         raise GRMError(f"the structure matrix must be square, got {A.rows} x {A.cols}")
     if len(inputs) != A.cols:
-        raise GRMError(f"{len(inputs)} input links given for a matrix with {A.cols} columns")
+        raise GRMError(f"{counted(len(inputs), 'input link')} given for a matrix with {counted(A.cols, 'column')}")
     cands = _candidate_entries(A)
     if not cands:
         return
@@ -502,7 +503,7 @@ def _jump_overs_prepared(prep: "_Prepared", cands, inputs) -> Iterator[JumpOver]
                 joint=r + 1,
                 column=c,
                 input=inputs[c],
-                entry=prep.text[r, c] if prep.text is not None else str(canonical(prep.A[r, c])),
+                entry=prep.text[r, c] if prep.text is not None else entry_text(prep.A[r, c]),
                 ratio=ch.ratio.name,
                 value=ch.value,
                 condition=f"{ch.ratio.name} = {_str_cached(ch.value)}",
@@ -784,7 +785,7 @@ def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None, inputs: 
             dv = _ev(d, p)
             if dv == 0:
                 raise GRMError(
-                    f"these ratios make a denominator vanish in the entry of {entry_name(r, c, inputs)}: {canonical(e)}"
+                    f"these ratios make a denominator vanish in the entry of {entry_name(r, c, inputs)}: {entry_text(e)}"
                 )
             row.append(_ev(n, p) / dv)
         out.append(row)
@@ -794,7 +795,7 @@ def evaluate(A: sympy.Matrix, ratios: Mapping[str, object], known=None, inputs: 
 def torques(A_num: Sequence[Sequence[Fraction]], xi: Sequence[Fraction]) -> list[Fraction]:
     """Joint torques tau = A xi (docs/THEORY.md section 2)."""
     if any(len(row) != len(xi) for row in A_num):
-        raise GRMError(f"{len(xi)} actuator torques given for a matrix with {len(A_num[0]) if A_num else 0} columns")
+        raise GRMError(f"{counted(len(xi), 'actuator torque')} given for a matrix with {counted(len(A_num[0]) if A_num else 0, 'column')}")
     xs = [_exact(v, f"actuator torque {i + 1}") for i, v in enumerate(xi)]
     return [sum((Fraction(a) * b for a, b in zip(row, xs)), Fraction(0)) for row in A_num]
 

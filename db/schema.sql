@@ -1,4 +1,4 @@
--- grm-atlas atlas schema, version 2, sqlite dialect.
+-- grm-atlas atlas schema, version 3, sqlite dialect.
 -- Generated from atlas/store/models.py by scripts/dump_schema.py: do not edit by hand.
 
 CREATE TABLE meta (
@@ -36,7 +36,7 @@ CREATE TABLE grms (
 	links INTEGER NOT NULL,
 	gear_pairs INTEGER NOT NULL,
 	jointed BOOLEAN NOT NULL,
-	jump_over BOOLEAN NOT NULL,
+	jump_over_capable BOOLEAN NOT NULL,
 	pattern VARCHAR(512) NOT NULL,
 	graph TEXT NOT NULL,
 	run_id INTEGER,
@@ -47,7 +47,7 @@ CREATE TABLE grms (
 
 CREATE INDEX ix_grms_jointed ON grms (dof, jointed);
 
-CREATE INDEX ix_grms_jump ON grms (jump_over, dof);
+CREATE INDEX ix_grms_jump ON grms (jump_over_capable, dof);
 
 CREATE INDEX ix_grms_pattern ON grms (dof, pattern);
 
@@ -95,7 +95,7 @@ CREATE TABLE matrix_entries (
 );
 
 CREATE VIEW atlas_grms AS
-SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over, g.pattern,
+SELECT g.id AS grm_id, g.key, g.dof, g.links, g.gear_pairs, g.jointed, g.jump_over_capable, g.pattern,
   (SELECT json_group_array(json(r.cells)) FROM
     (SELECT e."row" AS "row",
        (SELECT json_group_array(c.expr) FROM
@@ -119,4 +119,4 @@ SELECT g.key, g.dof, g.links, j.ordinal, j.joint, j.input,
   j.grm_id
 FROM jump_overs j JOIN grms g ON g.id = j.grm_id;
 
-INSERT INTO meta (name, value) VALUES ('schema_version', '2');
+INSERT INTO meta (name, value) VALUES ('schema_version', '3');

@@ -86,7 +86,7 @@ def test_every_format_has_the_same_columns_and_true_false(db310, name):
 def test_booleans_are_true_false_in_every_format(db310, all310):
     nine = [g for g in all310 if g["links"] == 9]
     assert {g["jointed"] for g in nine} == {True, False}
-    out, js, _, flat = parse_all(["list", "--db", db310, "--links", "9"], ("--fields", "key,jointed,jump_over"))
+    out, js, _, flat = parse_all(["list", "--db", db310, "--links", "9"], ("--fields", "key,jointed,jump_over_capable"))
     assert [o["jointed"] for o in js] == [g["jointed"] for g in nine]
     for f in ("csv", "tsv"):
         assert {r[1] for r in flat[f][1:]} == {"true", "false"} and {r[2] for r in flat[f][1:]} <= {"true", "false"}
@@ -97,14 +97,14 @@ def test_booleans_are_true_false_in_every_format(db310, all310):
 
 
 def test_fields_choose_and_order_the_columns(db310, all310):
-    fields = ("--fields", "jump_over,key,units,decompositions")
+    fields = ("--fields", "jump_over_capable,key,units,decompositions")
     out, js, jl, flat = parse_all(["list", "--db", db310, "--links", "9"], fields)
     nine = [g for g in all310 if g["links"] == 9]
-    assert js == jl == [{"jump_over": bool(g["jump_over"]), "key": g["key"], "units": g["units"],
+    assert js == jl == [{"jump_over_capable": bool(g["jump_over"]), "key": g["key"], "units": g["units"],
                          "decompositions": [d["text"] for d in g["decompositions"]]} for g in nine]
-    assert flat["csv"][0] == ["jump_over", "key", "units", "decompositions"]
+    assert flat["csv"][0] == ["jump_over_capable", "key", "units", "decompositions"]
     assert [r[3] for r in flat["csv"][1:]] == [" | ".join(d["text"] for d in g["decompositions"]) for g in nine]
-    assert out["table"].splitlines()[0].split() == ["jump_over", "key", "units", "decompositions"]
+    assert out["table"].splitlines()[0].split() == ["jump_over_capable", "key", "units", "decompositions"]
     # export: the chosen columns only (its default is every field, byte-identical json)
     got = json.loads(ok("export", "--db", db310, "--links", "9", "--fields", "key,graph").stdout)
     assert got == [{"key": g["key"], "graph": g["graph"]} for g in nine]
@@ -139,7 +139,8 @@ def test_list_and_export_say_n_of_m(db310, all310):
     pat = ["--pattern", "x x x / 0 x x / 0 x 0"]
     m = len(json.loads(ok("list", "--db", db310, *pat, "--format", "json").stdout))
     assert m > 3
-    assert ok("list", "--db", db310, *pat, "--limit", "3").stderr == f"3 of {m} GRMs\n"
+    err = ok("list", "--db", db310, *pat, "--limit", "3").stderr.splitlines()
+    assert err[-1] == f"3 of {m} GRMs" and "structural zeros only" in err[0] and len(err) == 2
     r = ok("export", "--db", db310, "--limit", "3", "--jointed")
     assert len(json.loads(r.stdout)) == 3 and r.stderr == f"exported 3 of {sum(g['jointed'] for g in all310)} GRMs\n"
     assert ok("export", "--db", db310, "--links", "9").stderr == ""
@@ -148,10 +149,15 @@ def test_list_and_export_say_n_of_m(db310, all310):
 def test_design_says_n_of_m(db310):
     full = json.loads(ok("design", "--pattern", PATTERN, "--db", db310, "--format", "json").stdout)
     assert len(full) >= 2
+    # --limit stops the search after the size that gave the limit's matches: at least those are known
+    first = sum(m["links"] == full[0]["links"] for m in full)
+    said = f"1 of at least {first} GRMs realise {PATTERN}" if first > 1 else f"1 GRM realises {PATTERN} (--limit 1 stopped"
     r = ok("design", "--pattern", PATTERN, "--db", db310, "--limit", "1")
-    assert r.stdout.splitlines()[0].startswith(f"1 of {len(full)} GRMs realise {PATTERN}")
+    assert r.stdout.splitlines()[0].startswith(said)
     r = ok("design", "--pattern", PATTERN, "--db", db310, "--limit", "1", "--format", "json")
-    assert json.loads(r.stdout) == full[:1] and r.stderr.startswith(f"1 of {len(full)} GRMs realise")
+    assert json.loads(r.stdout) == full[:1] and r.stderr.startswith(said)
+    r = ok("design", "--pattern", PATTERN, "--db", db310, "--limit", str(len(full) + 1), "--format", "json")
+    assert json.loads(r.stdout) == full and r.stderr.startswith(f"{len(full)} GRMs realise")
     r = ok("design", "--pattern", PATTERN, "--db", db310)
     assert r.stdout.splitlines()[0].startswith(f"{len(full)} GRMs realise")
 

@@ -71,7 +71,7 @@ def test_records_round_trip(tmp_path, recs_3_10, recs_2_7):
     with store.session() as s:
         for row in s.scalars(select(GRMRow)):
             rec = back[row.key]
-            assert (row.dof, row.links, row.gear_pairs, row.jointed, row.jump_over, row.pattern) == (
+            assert (row.dof, row.links, row.gear_pairs, row.jointed, row.jump_over_capable, row.pattern) == (
                 rec.dof, rec.links, rec.gear_pairs, rec.jointed, rec.jump_over_capable, rec.pattern)
             assert json.loads(row.graph) == rec.graph
             assert {u.unit for u in row.units} == set(rec.unit_names)
@@ -137,7 +137,7 @@ def test_entry_classes(tmp_path, recs_3_10):
     # a jump-over entry can vanish, and a later row of its column is not zero
     n = 0
     with store.session() as s:
-        for row in s.scalars(select(GRMRow).where(GRMRow.jump_over.is_(True))):
+        for row in s.scalars(select(GRMRow).where(GRMRow.jump_over_capable.is_(True))):
             cls = {(e.row, e.col): e.cls for e in row.entries}
             inputs = json.loads(row.graph)["inputs"]
             for jo in row.jump_overs:
@@ -244,7 +244,7 @@ def test_by_prefix(tmp_path, recs_2_7):
 def test_schema_version_recorded_and_tables(tmp_path):
     store = new_store(tmp_path)
     with store.session() as s:
-        assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION) == "2"
+        assert s.get(Meta, "schema_version").value == str(models.SCHEMA_VERSION) == "3"
     insp = inspect(store.engine)
     assert set(insp.get_table_names()) == {"meta", "runs", "units", "grms", "matrix_entries", "decompositions",
                                            "grm_units", "jump_overs"}
@@ -267,7 +267,7 @@ def test_key_is_unique_in_the_database(tmp_path, recs_2_7):
     with pytest.raises(GRMError):
         with store.session() as s:
             s.add(GRMRow(key=r.key, dof=r.dof, links=r.links, gear_pairs=r.gear_pairs, jointed=False,
-                         jump_over=False, pattern=r.pattern, graph="{}"))
+                         jump_over_capable=False, pattern=r.pattern, graph="{}"))
     assert table_sizes(store)["grms"] == 1
 
 
@@ -290,22 +290,22 @@ def test_schema_sql_creates_a_usable_atlas(tmp_path, recs_2_7):
 
 
 def test_migration_path_to_a_next_version(tmp_path, monkeypatch, recs_2_7):
-    p = tmp_path / "v2.sqlite"
+    p = tmp_path / "v3.sqlite"
     store = open_store(str(p), create=True)
     A.add_records(store, recs_2_7)
     store.close()
     ran = []
 
-    def _to_3(conn):
+    def _to_4(conn):
         ran.append(True)
         conn.execute(text("ALTER TABLE grms ADD COLUMN note TEXT"))
 
-    monkeypatch.setattr(models, "SCHEMA_VERSION", 3)
-    monkeypatch.setitem(migrations.STEPS, 3, _to_3)
+    monkeypatch.setattr(models, "SCHEMA_VERSION", 4)
+    monkeypatch.setitem(migrations.STEPS, 4, _to_4)
     store = open_store(str(p), create=True)
     assert ran == [True]
     with store.session() as s:
-        assert s.get(Meta, "schema_version").value == "3"
+        assert s.get(Meta, "schema_version").value == "4"
     assert "note" in {c["name"] for c in inspect(store.engine).get_columns("grms")}
     assert len(all_records(store)) == len(recs_2_7)
     store.close()
@@ -314,15 +314,15 @@ def test_migration_path_to_a_next_version(tmp_path, monkeypatch, recs_2_7):
     # a fresh database is created at the current version directly, without running the steps
     fresh = open_store(str(tmp_path / "fresh.sqlite"), create=True)
     with fresh.session() as s:
-        assert s.get(Meta, "schema_version").value == "3"
+        assert s.get(Meta, "schema_version").value == "4"
     assert ran == [True]
 
 
 def test_missing_migration_step_is_an_error(tmp_path, monkeypatch):
-    p = tmp_path / "v2.sqlite"
+    p = tmp_path / "v3.sqlite"
     open_store(str(p), create=True).close()
-    monkeypatch.setattr(models, "SCHEMA_VERSION", 3)
-    with pytest.raises(RuntimeError, match="no migration to schema version 3"):
+    monkeypatch.setattr(models, "SCHEMA_VERSION", 4)
+    with pytest.raises(RuntimeError, match="no migration to schema version 4"):
         open_store(str(p), create=True)
 
 
@@ -367,8 +367,8 @@ def test_newer_schema_is_refused_and_untouched(tmp_path_factory, tmp_path, cmd):
 
 def test_newer_schema_refused_by_open_store(tmp_path_factory, tmp_path):
     db = copy_db(built_db(tmp_path_factory, 2, 6), tmp_path, "newer.sqlite")
-    sql(db, "UPDATE meta SET value = '3' WHERE name = 'schema_version'")
-    with pytest.raises(GRMError, match="schema version 3, newer than this grm-atlas understands \\(2\\)"):
+    sql(db, "UPDATE meta SET value = '4' WHERE name = 'schema_version'")
+    with pytest.raises(GRMError, match="schema version 4, newer than this grm-atlas understands \\(3\\)"):
         open_store(str(db), create=True)
 
 
@@ -686,7 +686,7 @@ def test_packed_records_from_workers_store_the_same_rows(tmp_path):
         A.add_records(store, recs)
         store.close()
         dbs.append(tmp_path / name)
-    for table, cols in (("grms", "key, dof, links, gear_pairs, jointed, jump_over, pattern, graph"),
+    for table, cols in (("grms", "key, dof, links, gear_pairs, jointed, jump_over_capable, pattern, graph"),
                         ("matrix_entries", "grm_id, row, col, expr, cls"), ("decompositions", "grm_id, digest, text, all_disjointed, data"),
                         ("grm_units", "grm_id, unit"), ("jump_overs", "grm_id, ordinal, joint, input, data")):
         rows = [sql(db, f"SELECT {cols} FROM {table} ORDER BY rowid") for db in dbs]

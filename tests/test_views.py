@@ -1,6 +1,6 @@
 """Schema version 2: the SQL views atlas_grms (one row per GRM, its matrix as JSON) and
 atlas_jump_overs (one row per jump-over condition, with joint, input and input column), the
-migration from version 1, and read opens that do not migrate (a read-only atlas stays untouched).
+migration from version 1 (a read-only atlas older than version 3 is refused, untouched).
 On PostgreSQL too when ATLAS_TEST_PG_URL names a server (see .ci/postgres.sh)."""
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def atlas9(tmp_path_factory):
 def check_views(conn, recs):
     """The views agree with the records read through the ORM, GRM by GRM."""
     by_key = {r.key: r for r in recs}
-    rows = conn.execute(text("SELECT key, dof, links, gear_pairs, jointed, jump_over, pattern, matrix_json, units_json,"
+    rows = conn.execute(text("SELECT key, dof, links, gear_pairs, jointed, jump_over_capable, pattern, matrix_json, units_json,"
                              " decompositions, jump_over_conditions, inputs_json, graph_json FROM atlas_grms")).all()
     assert sorted(r[0] for r in rows) == sorted(by_key)
     for key, dof, links, gears, jointed, jump, pattern, mat, units, ndec, njo, inputs, graph in rows:
@@ -69,7 +69,7 @@ def test_views_on_a_new_atlas(atlas9):
         assert set(inspect(conn).get_view_names()) == {"atlas_grms", "atlas_jump_overs"}
         check_views(conn, recs)
         # the views answer the common questions in plain SQL
-        n = conn.execute(text("SELECT count(*) FROM atlas_grms WHERE jump_over AND links = 9")).scalar()
+        n = conn.execute(text("SELECT count(*) FROM atlas_grms WHERE jump_over_capable AND links = 9")).scalar()
         assert n == 4
         n = conn.execute(text("SELECT count(*) FROM atlas_grms g, json_each(g.units_json) u WHERE u.value = 'JU-3'")).scalar()
         assert n == sum("JU-3" in r.unit_names for r in recs) > 0
@@ -82,6 +82,7 @@ def _as_version_1(src: str, dst: Path) -> Path:
     con.backup(out)
     con.close()
     out.executescript("DROP VIEW atlas_grms; DROP VIEW atlas_jump_overs;"
+                      "ALTER TABLE grms RENAME COLUMN jump_over_capable TO jump_over;"
                       "UPDATE meta SET value = '1' WHERE name = 'schema_version'; VACUUM;")
     ref = sqlite3.connect(":memory:")
     ref.executescript((REPO / "db" / "schema-v1.sql").read_text())
@@ -95,17 +96,18 @@ def test_migration_from_version_1(atlas9, tmp_path):
     recs = _records(atlas9)
     v1 = _as_version_1(atlas9, tmp_path / "v1.sqlite")
     before = v1.read_bytes()
-    # read commands read a version-1 atlas as it is: no write
-    r = CliRunner().invoke(cli, ["counts", "--db", str(v1), "--format", "json"])
-    assert r.exit_code == 0 and sum(x["total"] for x in json.loads(r.stdout)) == 49
+    # version 3 rewrites entry texts, which every command reads: a read-only open cannot migrate
+    # and says so in one line, the file untouched
     ro = f"sqlite:///file:{v1}?mode=ro&uri=true"
     r = CliRunner().invoke(cli, ["export", "--db", ro, "--format", "jsonl"])
-    assert r.exit_code == 0 and len(r.stdout.splitlines()) == 49
+    assert r.exit_code == 2 and "read-only" in r.stderr and len(r.stderr.splitlines()) == 1
     assert v1.read_bytes() == before
-    # a writing open migrates: views created, version 2, the rows untouched
-    store = open_store(str(v1), create=True)
+    # a read command migrates: views created, version 3, the rows untouched
+    r = CliRunner().invoke(cli, ["counts", "--db", str(v1), "--format", "json"])
+    assert r.exit_code == 0 and sum(x["total"] for x in json.loads(r.stdout)) == 49
+    store = open_store(str(v1))
     with store.engine.connect() as conn:
-        assert conn.execute(text("SELECT value FROM meta WHERE name = 'schema_version'")).scalar() == "2"
+        assert conn.execute(text("SELECT value FROM meta WHERE name = 'schema_version'")).scalar() == "3"
         check_views(conn, recs)
     store.close()
     assert [r.to_json() for r in _records(str(v1))] == [r.to_json() for r in recs]

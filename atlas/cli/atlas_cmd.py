@@ -9,6 +9,7 @@ import time
 import click
 
 from ..model import GRMError
+from ..words import counted
 from .common import MAX_LIMIT, bounded, emit_json
 from .output import Column, Schema, field, fields_option, format_option, n_of_m, write_records
 
@@ -37,18 +38,23 @@ def quiet_option(f):
     return click.option("--quiet", "-q", is_flag=True, help="No progress bar on stderr.")(f)
 
 
-MAX_LINKS = 1000  # filters only: enumerate goes to 40
+# the links of an atlas GRM: enumerate builds 2..40, so --links and --max-links take that range in
+# every command (a filter outside it could only find nothing)
+MIN_LINKS, MAX_LINKS = 2, 40
+LINKS = bounded(MIN_LINKS, MAX_LINKS)
 
 
 def filter_options(f):
     opts = [
         click.option("--dof", "dof", default=None, metavar="N|N-M", help="Degrees of freedom."),
-        click.option("--links", type=bounded(1, MAX_LINKS), default=None, help="Exactly this many links."),
-        click.option("--max-links", type=bounded(1, MAX_LINKS), default=None, help="At most this many links."),
+        click.option("--links", type=LINKS, default=None, help="Exactly this many links."),
+        click.option("--max-links", type=LINKS, default=None, help="At most this many links."),
         click.option("--unit", default=None, metavar="NAME", help="Uses this unit in some decomposition (e.g. JU-3)."),
         click.option("--jointed/--disjointed", "jointed", default=None, help="Only jointed (or only disjointed) GRMs."),
         click.option("--jump-over/--no-jump-over", "jump_over", default=None, help="Only jump-over capable (or not)."),
-        click.option("--pattern", default=None, metavar="P", help="Structure-matrix pattern, e.g. 'x x x / 0 * x / 0 x 0'."),
+        click.option("--pattern", default=None, metavar="P",
+                     help="Structure-matrix pattern, e.g. 'x x x / 0 * x / 0 x 0'. A 0 matches structural zeros only; "
+                          "`design --pattern` also finds the entries that gear-ratio conditions make zero."),
         click.option("--limit", type=bounded(1, MAX_LIMIT), default=None,
                      help="At most this many GRMs (the count line says N of M when it cuts)."),
     ]
@@ -73,6 +79,27 @@ def open_filtered(db, f):
 
         catalogue.get(f.unit)  # unknown unit name: a clear error
     return store
+
+
+def coverage_notes(store, dofs, links: int | None = None) -> list[str]:
+    """What the atlas lacks to answer for these DOFs (up to ``links`` links): a DOF no finished
+    enumeration covers, or one covered only to fewer links. Each says how to build it."""
+    have = A.max_links_by_dof(store)
+    out = []
+    for d in dofs:
+        h = have.get(d)
+        if h is None:
+            out.append(f"the atlas holds no complete {d}-DOF enumeration: run "
+                       f"`grm-atlas enumerate --dof {d} --max-links {links or d + 6}`")
+        elif links is not None and links > h:
+            out.append(f"the atlas holds {d}-DOF GRMs only up to {h} links: run "
+                       f"`grm-atlas enumerate --dof {d} --max-links {links}` to search up to {links}")
+    return out
+
+
+def echo_notes(notes) -> None:
+    for n in notes:
+        click.echo(f"grm-atlas: note: {n}", err=True)
 
 
 class NullBar:
@@ -422,7 +449,7 @@ def _end_interrupted(store, run_id, stats, parts, done: bool, keys=()) -> None:
 
 @click.command("enumerate")
 @click.option("--dof", "dof", required=True, metavar="N|N-M", help="Degrees of freedom (a number or a range).")
-@click.option("--max-links", type=bounded(2, 40), required=True, help="Largest number of links.")
+@click.option("--max-links", type=LINKS, required=True, help="Largest number of links.")
 @click.option("--units", "unit_set", type=click.Choice(["published", "extended", "derived", "derived-extended"]), default="published", show_default=True,
               help="Unit set: the published tables, with the extended units, or derived from the rules.")
 @click.option("--jointed", type=click.Choice(["any", "none", "only"]), default="any", show_default=True,  # enumerate.JOINTED_CHOICES
@@ -469,11 +496,11 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
             emit_json(summary)
         else:
             click.echo(
-                f"{summary['cut_repeated_input'] + summary['cut_singular']} multisets cut while generated "
+                f"{counted(summary['cut_repeated_input'] + summary['cut_singular'], 'multiset')} cut while generated "
                 f"({summary['cut_repeated_input']} repeat a direct drive, {summary['cut_singular']} structurally singular); "
-                f"{summary['candidates']} candidates, {summary['invalid_singular']} singular, "
-                f"{summary['invalid_repeated_input']} with a repeated input, {summary['duplicates_removed']} duplicates removed: "
-                f"{summary['distinct']} distinct GRMs ({summary['new']} new, {summary['already_present']} already present) "
+                f"{counted(summary['candidates'], 'candidate')}, {summary['invalid_singular']} singular, "
+                f"{summary['invalid_repeated_input']} with a repeated input, {counted(summary['duplicates_removed'], 'duplicate')} removed: "
+                f"{counted(summary['distinct'], 'distinct GRM')} ({summary['new']} new, {summary['already_present']} already present) "
                 f"in {elapsed:.1f} s -> {summary['database']}"
             )
     except (KeyboardInterrupt, _Terminated):
@@ -502,7 +529,7 @@ def enumerate_command(dof, max_links, unit_set, jointed, jobs, scheduler, shards
 
 # ------------------------------------------------------------------ counts
 
-COUNT_SUMS = ("total", "disjointed", "jointed", "jump_over")
+COUNT_SUMS = ("total", "disjointed", "jointed", "jump_over_capable")
 COUNTS = Schema([field(c) for c in ("dof", "links") + COUNT_SUMS])
 
 
@@ -511,7 +538,7 @@ COUNTS = Schema([field(c) for c in ("dof", "links") + COUNT_SUMS])
 @format_option()
 @fields_option(COUNTS)
 def counts_command(db, fmt, fields):
-    """Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over)."""
+    """Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over capable)."""
     from ..api import open_atlas
 
     atlas = open_atlas(db)
@@ -537,15 +564,15 @@ LIST = Schema([
     Column("links", lambda r: r.links),
     Column("gear_pairs", lambda r: r.gear_pairs),
     Column("jointed", lambda r: r.jointed),
-    Column("jump_over", lambda r: r.jump_over_capable),
+    Column("jump_over_capable", lambda r: r.jump_over_capable),
     Column("pattern", lambda r: r.pattern),
     Column("units", lambda r: r.unit_names),
     Column("decompositions", lambda r: [d["text"] for d in r.decompositions], join=" | "),
     Column("structure_matrix", lambda r: r.structure_matrix),
-], default=["key", "dof", "links", "gear_pairs", "jointed", "jump_over", "pattern", "units"])
+], default=["key", "dof", "links", "gear_pairs", "jointed", "jump_over_capable", "pattern", "units"])
 
 
-def count_note(store, f, shown: int, noun: str = "GRMs") -> str:
+def count_note(store, f, shown: int, noun: str = "GRM") -> str:
     """'N GRMs', or 'N of M GRMs' when --limit cut the list (M counted without the limit)."""
     from ..store import atlas as A
 
@@ -571,6 +598,10 @@ def list_command(dof, links, max_links, unit, jointed, jump_over, pattern, limit
 
         catalogue.get(f.unit)  # after the atlas is open: its own units (JU-d1) are known
     warn_incomplete(atlas.store)
+    echo_notes(coverage_notes(atlas.store, f.dof or (), links or max_links))
+    if f.pattern is not None and any("0" in row for row in f.pattern.rows):
+        echo_notes([f"--pattern matches structural zeros only: `grm-atlas design --pattern '{f.pattern}'` also "
+                    "finds the GRMs whose entries gear-ratio conditions make zero"])
     n = write_records((g.record for g in atlas.query(f)), cols, fmt)
     click.echo(count_note(atlas.store, f, n), err=True)
 
@@ -649,11 +680,12 @@ def show_command(key, db, fmt):
     rec = open_atlas(db)[key].record
     if fmt == "json":
         obj = export_object(rec)
+        obj["gear_pairs"] = rec.gear_pairs  # (as list and analyze give it; the graph lists the pairs)
         obj["latex"] = latex_matrix(rec.structure_matrix)
         emit_json(obj)
         return
     g = rec.graph
-    click.echo(f"GRM {rec.key}: {rec.dof} DOF, {rec.links} links, {rec.gear_pairs} gear pairs, "
+    click.echo(f"GRM {rec.key}: {rec.dof} DOF, {rec.links} links, {counted(rec.gear_pairs, 'gear pair')}, "
                f"{'jointed' if rec.jointed else 'disjointed'}{', jump-over capable' if rec.jump_over_capable else ''}")
     click.echo(f"primary chain: {g['primary']}   inputs (columns): {g['inputs']}")
     click.echo("turning pairs: " + ", ".join(f"{a}-{b} ({lab})" for a, b, lab in g["turning_pairs"]))
@@ -680,16 +712,10 @@ def show_command(key, db, fmt):
 
 
 def latex_matrix(rows) -> str:
-    import sympy
+    from ..ratfun import matrix_latex
 
-    from ..exprs import parse
+    return matrix_latex(rows)
 
-    M = sympy.Matrix([[parse(x) for x in r] for r in rows])
-    names = {}
-    for s in M.free_symbols:
-        _, k, j = s.name.split("_", 2)
-        names[s] = f"e_{{{k},{j}}}"
-    return sympy.latex(M, symbol_names=names)
 
 # ------------------------------------------------------------------ verify
 
@@ -727,7 +753,7 @@ def verify_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
     else:
         for p in problems:
             click.echo(p)
-        click.echo(f"verified {n} GRMs: {'everything stored re-derives' if not problems else f'{len(problems)} with differences'}")
+        click.echo(f"verified {counted(n, 'GRM')}: {'everything stored re-derives' if not problems else f'{len(problems)} with differences'}")
     if problems:
         sys.exit(1)
 

@@ -7,8 +7,9 @@ import os
 import click
 
 from ..exprs import NUMBER_HELP, shown
-from ..model import GRMError
-from .atlas_cmd import MAX_LINKS, db_option
+from ..model import GRMError, example_names, load_example
+from ..words import counted
+from .atlas_cmd import LINKS, db_option
 from .common import MAX_LIMIT, bounded, emit_json, read_grm
 from .output import Schema, field, fields_option, format_option, n_of_m, write_records
 
@@ -24,8 +25,8 @@ DESIGN = Schema([
 
 @click.command("design")
 @click.option("--pattern", required=True, metavar="P", help="Target pattern, e.g. 'x x x / 0 0 x / 0 x 0'.")
-@click.option("--max-links", type=bounded(2, MAX_LINKS), default=None, help="Largest GRM to consider.")
-@click.option("--dof", type=bounded(1, 12), default=None, help="DOF (must equal the pattern's rows).")
+@click.option("--max-links", type=LINKS, default=None, help="Largest GRM to consider.")
+@click.option("--dof", default=None, metavar="N|N-M", help="Degrees of freedom, as for enumerate and list (must hold the pattern's rows).")
 @click.option("--limit", type=bounded(1, MAX_LIMIT), default=None, help="At most this many GRMs (the count line says N of M).")
 @db_option
 @format_option(default="text", extra=("text",))
@@ -36,9 +37,12 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
     --format text (the default) prints each match with its conditions and decompositions; the
     record formats print one row per match (the count line goes to stderr)."""
     from ..api import design
+    from ..enumerate import parse_dof
     from ..pattern import parse_pattern
 
-    pat = parse_pattern(pattern, dof)
+    pat = parse_pattern(pattern)
+    if dof is not None and pat.dof not in parse_dof(dof):
+        raise GRMError(f"--pattern has {counted(pat.dof, 'row')} but --dof is {dof}")
     cols = DESIGN.select(fields) if fmt != "text" else None
     if fmt == "text" and fields is not None:
         raise click.UsageError("--fields chooses the columns of a record format: add --format table, json, jsonl, csv or tsv")
@@ -46,7 +50,14 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
     matches, total, have, note = [m.match for m in found], found.total, found.complete_up_to, found.note
     if note:
         click.echo(f"grm-atlas: note: {note}", err=True)
-    summary = f"{n_of_m(len(matches), total, 'GRMs')} realise {pat}" + (f" (atlas complete up to {have} links)" if have else "")
+    if found.complete:
+        summary = f"{n_of_m(len(matches), total, 'GRM')} {'realises' if total == 1 else 'realise'} {pat}"
+    elif total > len(matches):  # --limit stopped the search: how many there are is not known
+        summary = f"{len(matches)} of at least {counted(total, 'GRM')} realise {pat}"
+    else:
+        summary = (f"{counted(len(matches), 'GRM')} {'realises' if total == 1 else 'realise'} {pat} "
+                   f"(--limit {limit} stopped the search: there may be more)")
+    summary += f" (atlas complete up to {have} links)" if have else ""
     if fmt != "text":
         write_records((m.to_json() for m in matches), cols, fmt)
         click.echo(summary, err=True)
@@ -64,12 +75,14 @@ def design_command(pattern, max_links, dof, limit, db, fmt, fields):
                        f"--format json --fields key,decompositions lists them all)")
 
 
-def _resolve(arg: str, db):
-    """A GRM file (or '-') or an atlas key prefix -> the GRM (atlas.api.GRM), named as given for
-    a file and by its key for an atlas GRM."""
+def _resolve(arg: str | None, db, example: str | None = None):
+    """A GRM file (or '-'), an atlas key prefix or a shipped example -> the GRM (atlas.api.GRM),
+    named as given for a file or an example and by its key for an atlas GRM."""
     from ..api import GRM, open_atlas
 
-    if arg == "-" or os.path.exists(arg):
+    if example is not None:
+        grm = GRM(load_example(example), label=example)
+    elif arg == "-" or os.path.exists(arg):
         grm = GRM(read_grm(arg), label=arg)
     elif arg.endswith(".json"):
         raise GRMError(f"no such file: {arg}")
@@ -96,14 +109,17 @@ def _fr(x) -> str:
 
 
 @click.command("evaluate")
-@click.argument("target", metavar="KEY|FILE")
+@click.argument("target", metavar="KEY|FILE", required=False)
+@click.option("--example", type=click.Choice(example_names()), help="Evaluate one of the paper's GRMs shipped with the package.")
 @click.option("--ratio", "ratios", multiple=True, metavar="e_K_J=VALUE", help=f"A gear ratio ({NUMBER_HELP}); repeat for each.")
 @click.option("--torque", default=None, metavar="XI1,XI2,...", help="Actuator torques, in column order (numbers as for --ratio): prints tau = A xi.")
 @db_option
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
-def evaluate_command(target, ratios, torque, db, fmt):
+def evaluate_command(target, example, ratios, torque, db, fmt):
     """Numeric A for given gear ratios, tau = A xi, and whether each jump-over condition holds."""
-    out = _resolve(target, db).evaluate(_ratio_pairs(ratios), torque=torque).to_json()
+    if (target is None) == (example is None):
+        raise click.UsageError("give a KEY or FILE (or '-' for stdin), or --example NAME" + ("" if target is None else ", not both"))
+    out = _resolve(target, db, example).evaluate(_ratio_pairs(ratios), torque=torque).to_json()
     tau, holds, inputs, label = out["torques"], out["jump_over"], out["inputs"], out["target"]
     if fmt == "json":
         emit_json(out)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 import click
 
@@ -64,12 +65,14 @@ def _flatten(placements):
 @click.command("draw")
 @click.argument("file", metavar="KEY|FILE", type=str, required=False)
 @click.option("--example", type=click.Choice(example_names()), help="Draw one of the paper's GRMs shipped with the package.")
-@click.option("-o", "--output", "output", required=True, metavar="OUT", help="Output file: .svg, .png or .pdf.")
+@click.option("-o", "--output", "output", required=True, metavar="OUT", help="Output file: .svg, .png or .pdf; '-' writes to stdout.")
+@click.option("--format", "fmt", type=click.Choice(["svg", "png", "pdf"]), default=None,
+              help="Drawing format (default: OUT's suffix; svg for '-o -').")
 @click.option("--units", "units", is_flag=True, help="Shade each unit of the GRM's decomposition.")
 @click.option("--db", default=None, metavar="URL", help="Atlas to look KEY up in (default: $ATLAS_DB, else db/atlas.sqlite).")
 @click.option("--design", "design", type=int, default=None, metavar="N",
               help="FILE is a saved `gears --format json`: draw its design of rank N (default 1) as a gear-train schematic (.svg).")
-def draw_command(file, example, output, units, db, design):
+def draw_command(file, example, output, fmt, units, db, design):
     """Draw the GRM stored under KEY, or given in FILE (JSON; '-' reads stdin), in the paper's style.
 
     Primary links are solid circles in a row from the base, input links solid rectangles, other
@@ -83,7 +86,7 @@ def draw_command(file, example, output, units, db, design):
         raise click.UsageError("give a KEY, a FILE (or '-' for stdin) or --example NAME")
     if file is not None and example is not None:
         raise click.UsageError("give a KEY or FILE, or --example NAME, not both")
-    from ..draw import output_format, draw
+    from ..draw import draw, output_format, render
 
     saved = _saved_gears(file) if file is not None else None
     if saved is not None:
@@ -91,10 +94,17 @@ def draw_command(file, example, output, units, db, design):
         return
     if design is not None:
         raise GRMError("--design: FILE is not a saved `gears --format json` (it has no 'designs' key)")
-    output_format(output, None)  # a bad suffix fails before any work
+    to_stdout = output == "-"
+    if not to_stdout:
+        output_format(output, fmt)  # a bad suffix fails before any work
     grm, rec = resolve(file, example, db)
     groups = decomposition_units(grm, rec.decompositions if rec is not None else ()) if units else None
-    draw(grm, output, units=groups)
+    if to_stdout:  # the drawing is the output: nothing else on stdout
+        out = sys.stdout.buffer
+        out.write(render(grm, fmt or "svg", units=groups))
+        out.flush()
+        return
+    draw(grm, output, fmt=fmt, units=groups)
     click.echo(f"wrote {output}")
 
 
@@ -117,9 +127,12 @@ def _draw_saved_design(obj: dict, rank, output: str, units: bool) -> None:
 
     if units:
         raise GRMError("--units draws a GRM's graph, not a saved gear-train design")
-    if not output.lower().endswith(".svg"):
+    if output != "-" and not output.lower().endswith(".svg"):
         raise GRMError(f"output {output}: a gear-train schematic is written as .svg")
     svg = draw_design_file(obj, 1 if rank is None else rank)
+    if output == "-":
+        click.echo(svg, nl=False)
+        return
     try:
         with open(output, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(svg)
