@@ -359,7 +359,7 @@ def _write_files(out: Path, records, counts, title, progress, full_layout, jobs)
         elif pool:  # interrupted: the workers' tasks are abandoned (close and join would wait for ever)
             pool.terminate()
     if counts is None:  # the GRMs of this report, not the whole atlas (a filtered report)
-        counts = [{"dof": d, "links": nl, "total": t, "disjointed": t - j, "jointed": j, "jump_over": o}
+        counts = [{"dof": d, "links": nl, "total": t, "disjointed": t - j, "jointed": j, "jump_over_capable": o}
                   for (d, nl), (t, j, o) in sorted(tally.items())]
     _write_page(out, n, counts, title, dofs, links, units)
     return n

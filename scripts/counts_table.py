@@ -26,7 +26,7 @@ from atlas.store import atlas as A
 from atlas.store.db import open_store
 
 SIZES = [(1, 6), (2, 9), (3, 11)]
-COLS = ("total", "disjointed", "jointed", "multi_jointed", "jump_over")
+COLS = ("total", "disjointed", "jointed", "multi_jointed", "jump_over_capable")
 
 
 def multi_jointed(store) -> Counter:
@@ -74,7 +74,7 @@ def counts_only(dof: int, links: int, jobs: int) -> list[dict]:
         r["disjointed"] += disj
         r["jointed"] += not disj
         r["multi_jointed"] += multi
-        r["jump_over"] += jump
+        r["jump_over_capable"] += jump
     return [rows[k] for k in sorted(rows)]
 
 

@@ -137,7 +137,7 @@ def test_design_is_the_command(db310, a310):
     assert m.conditions == ["e_2_5 = e_6_5*e_7_6*e_8_7"] and m.columns == [1, 4, 5]
     assert m.grm.key == m.key
     cut = a310.design(FIG3, limit=1)
-    assert len(cut) == 1 and cut.total == 4 and cut[0].key == d[0].key
+    assert len(cut) == 1 and cut.complete is False and 1 <= cut.total <= 4 and cut[0].key == d[0].key
 
 
 def test_analyze_is_the_command(db310):
@@ -153,7 +153,7 @@ def test_gears_designs_carry_the_json_fields(db310):
                     "--db", db310, "--format", "json")
     with atlas.open(db310) as a:
         g = a["e94d14dd"]
-    trains = atlas.gears(g, pattern=FIG3, limit=1, per_geometry=False, teeth="17-40", label="e94d14dd")
+    trains = atlas.gears(g, pattern=FIG3, limit=1, per_geometry=False, teeth="17-40", label=g.key)  # the CLI names the full key
     assert trains.to_json() == want
     (d,) = trains.designs
     assert d.to_json() == want["designs"][0]

@@ -289,12 +289,12 @@ def test_readme_counts_table_is_what_the_script_and_counts_print(small_atlas):
         assert rows[tuple(line.strip("| ").split(" | ")[:2])] == line
     counts = json.loads(ok("counts", "--db", db, "--format", "json").stdout)
     cols = header.strip("| ").split(" | ")
-    assert [c for c in counts[0] if c not in ("dof", "links")] == ["total", "disjointed", "jointed", "jump_over"]
+    assert [c for c in counts[0] if c not in ("dof", "links")] == ["total", "disjointed", "jointed", "jump_over_capable"]
     for r in counts:
         cells = rows[(str(r["dof"]), str(r["links"]))].strip("| ").split(" | ")
         got = dict(zip(cols, cells))
         assert [int(got[c]) for c in ("total", "disjointed", "jointed", "jump-over capable")] == \
-            [r["total"], r["disjointed"], r["jointed"], r["jump_over"]]
+            [r["total"], r["disjointed"], r["jointed"], r["jump_over_capable"]]
 
 
 def test_db_readme_names_the_runs_columns_as_they_are():
