@@ -270,3 +270,55 @@ def test_the_work_bound_is_reported():
     assert any("work bound" in n for n in out["notes"])
     r = ok("gears", "--example", "fig3", "--pattern", FIG3, "--limit", "1000", "--work", "0.5")
     assert "work bound" in r.stderr
+
+
+# ----------------------------------------------------------------------------- atlas GRMs
+
+
+@pytest.fixture(scope="module")
+def small_atlases(tmp_path_factory):
+    from atlas_helpers import built_db
+
+    return {2: built_db(tmp_path_factory, 2, 8), 3: built_db(tmp_path_factory, 3, 9), 4: built_db(tmp_path_factory, 4, 13)}
+
+
+@pytest.mark.parametrize("dof,pattern", [
+    (2, "x x / 0 x"), (2, "x 0 / x x"), (3, "x x x / 0 0 x / 0 x 0"), (3, "x x x / x x 0 / x 0 x"), (4, None)])
+def test_atlas_designs_pass_every_check_again(small_atlases, dof, pattern):
+    """Designs for atlas GRMs of 2 to 4 DOF and several patterns: the sizes re-checked from the
+    JSON here, the physical checks run again on the JSON alone (atlas.gears.physics, which the
+    search does not import), and the structure matrix meets the pattern."""
+    from atlas.gears.physics import physical_checks
+    from atlas.model import GRM
+
+    db = str(small_atlases[dof])
+    if pattern is None:  # a jump-over of the first jump-over capable GRM
+        listed = json.loads(ok("list", "--jump-over", "--dof", dof, "--db", db, "--format", "json", "--limit", "1").stdout)
+        rec = json.loads(ok("show", listed[0]["key"], "--db", db, "--format", "json").stdout)
+        jo = rec["jump_over"][0]
+        keys, request = [listed[0]["key"]], ["--jump-over", f"{jo['joint']}:{jo['input']}"]
+    else:
+        found = json.loads(ok("design", "--pattern", pattern, "--db", db, "--format", "json", "--limit", "2").stdout)
+        keys, request = [m["key"] for m in found], ["--pattern", pattern]
+    assert keys
+    checked = 0
+    for key in keys:
+        r = invoke("gears", key, *request, "--db", db, "--limit", "2", "--format", "json", "-q")
+        if r.exit_code == 2:  # no design within the bounds: one line, said why
+            assert_one_line_error(r)
+            continue
+        out = json.loads(r.stdout)
+        grm = GRM.from_json(out["grm"])
+        for d in out["designs"]:
+            recheck(out, d)
+            assert all(d["checks"].values())
+            again = physical_checks(grm, out["train"], d, d["geometry"], out["options"])
+            assert again and all(again.values()), again
+            rows = pattern.split("/") if pattern else None
+            if rows:
+                cols = [out["inputs"].index(c) for c in d["columns"]]
+                for i, row in enumerate(rows):
+                    for pc, v in enumerate(row.split()):
+                        assert (F(d["structure_matrix"][i][cols[pc]]) == 0) == (v == "0")
+            checked += 1
+    assert checked
