@@ -203,7 +203,7 @@ def test_planets_assemble():
     (["--length", "2=5"], ["--length"]),
     (["--modules", "7", "--length", "2=40"], ["--length"]),
     (["--modules", "0.001"], ["--modules"]),
-    (["--spur", "5:a,d", "--planets", "12"], ["--planets 12"]),
+    (["--spur", "5:a,d", "--planets", "12", "--modules", "1", "--teeth", "18-40"], ["--planets 12"]),
     (["--pressure-angle", "50"], ["--pressure-angle"]),
     (["--shaft-angle", "abc"], ["--shaft-angle"]),
     (["--bevel", "2:a,b", "--length", "2=40"], ["--bevel"]),
@@ -283,7 +283,7 @@ def small_atlases(tmp_path_factory):
 
 
 @pytest.mark.parametrize("dof,pattern", [
-    (2, "x x / 0 x"), (2, "x 0 / x x"), (3, "x x x / 0 0 x / 0 x 0"), (3, "x x x / x x 0 / x 0 x"), (4, None)])
+    (2, "x x / 0 x"), (2, "x 0 / x x"), (3, "x x x / 0 0 x / 0 x 0"), (3, "x x x / 0 x x / 0 0 x"), (4, None)])
 def test_atlas_designs_pass_every_check_again(small_atlases, dof, pattern):
     """Designs for atlas GRMs of 2 to 4 DOF and several patterns: the sizes re-checked from the
     JSON here, the physical checks run again on the JSON alone (atlas.gears.physics, which the

@@ -45,6 +45,8 @@ MAX_LEVEL_SOLUTIONS = 1000
 DESIGN_WORK = 0.01
 # sizes of one set of teeth tried after a failed check before those teeth are given up
 MAX_SIZE_TRIES = 3
+# designs of one arrangement that may fail the physical checks, none passing, before it is given up
+MAX_ARRANGEMENT_FAILS = 25
 MAX_LEVELS = 500
 
 
@@ -829,6 +831,9 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
     seen = set()  # teeth keys listed (a design once, in its smallest size that passes)
     failed: dict = {}  # teeth key -> sizes of it that failed a check
     failed_checks: dict = {}
+    fails_of: dict = {}  # arrangement -> designs of it that failed a check
+    passed_in: set = set()  # arrangements that gave a design passing every check
+    given_up: set = set()
     discarded = levels = 0
     notes = []
 
@@ -895,6 +900,7 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
                 if all(d.checks.values()) and physical is not None:
                     physical(d)
                 if not all(d.checks.values()):
+                    fails_of[i] = fails_of.get(i, 0) + 1
                     for name, ok in d.checks.items():
                         if not ok:
                             failed_checks[name] = failed_checks.get(name, 0) + 1
@@ -906,6 +912,15 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
                         built[i].forbid(d)
             good = [(d, spec, i) for d, spec, i in checked if all(d.checks.values())]
             discarded += len(checked) - len(good)
+            for i in {i for _d, _s, i in good}:
+                passed_in.add(i)
+            for i, n in list(fails_of.items()):
+                if n >= MAX_ARRANGEMENT_FAILS and i not in passed_in and (i in exact or i in floor):
+                    # an arrangement whose designs keep failing the physical checks (two bevel sets
+                    # of one apex at equal cones, say): given up, and said
+                    given_up.add(i)
+                    exact.pop(i, None)
+                    floor.pop(i, None)
             good.sort(key=lambda t: t[0].sort_key())
             for d, spec, i in good:
                 if d.teeth_key() in seen:
@@ -920,6 +935,9 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
     if unsettled:
         notes.append(f"{unsettled} of {len(cands)} gear arrangements were not settled within the solver's work limit "
                      f"({SOLVE_WORK:g} deterministic s each); their designs are not listed")
+    if given_up:
+        notes.append(f"{len(given_up)} of {len(cands)} gear arrangements were given up after {MAX_ARRANGEMENT_FAILS} "
+                     "of their designs failed the physical checks and none passed; their other designs are not listed")
     if budget.ties:
         notes.append(f"more than {MAX_LEVEL_SOLUTIONS} designs tie at one rank: the first {MAX_LEVEL_SOLUTIONS} the solver "
                      "gave are ranked (narrow --teeth or fix --length to see others)")
@@ -927,7 +945,7 @@ def search(train: Train, A: sympy.Matrix, specs: Sequence[Spec], opts: Options, 
         notes.append(f"the search's work bound ({opts.work:g} deterministic s, --work) cut the search: "
                      "more or better designs may exist")
     # exhausted: every model is settled with nothing left
-    exhausted = not floor and all(x is None for x in exact.values()) and not unsettled and not budget.cut
+    exhausted = not floor and all(x is None for x in exact.values()) and not unsettled and not budget.cut and not given_up
     # designs with a warning (near-locked, large gains) after the others, each side in rank order
     found.sort(key=lambda f: bool(f.design.warnings))
     shown = found[: opts.limit]
