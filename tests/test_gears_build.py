@@ -203,7 +203,7 @@ def test_planets_assemble():
     (["--length", "2=5"], ["--length"]),
     (["--modules", "7", "--length", "2=40"], ["--length"]),
     (["--modules", "0.001"], ["--modules"]),
-    (["--spur", "5:a,d", "--planets", "12", "--modules", "1", "--teeth", "18-40"], ["--planets 12"]),
+    (["--spur", "5:a,d", "--length", "5:a,d=20", "--planets", "12"], ["--planets 12"]),
     (["--pressure-angle", "50"], ["--pressure-angle"]),
     (["--shaft-angle", "abc"], ["--shaft-angle"]),
     (["--bevel", "2:a,b", "--length", "2=40"], ["--bevel"]),

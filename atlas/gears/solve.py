@@ -38,7 +38,7 @@ from .model import (ADDENDUM, DEFAULT_CLEARANCE, DEFAULT_LIMIT, DEFAULT_MAX_GAIN
 INT_LIMIT = 2**62
 # CP-SAT's deterministic work limit per solve (about seconds on a current core): unlike a wall-clock
 # limit it gives the same answer under any load; a model not settled within it is reported
-SOLVE_WORK = 5.0
+SOLVE_WORK = 2.0
 UNSETTLED = "unsettled"
 MAX_LEVEL_SOLUTIONS = 1000
 # work charged for checking one design (exact and physical checks, ~5-10 ms), in deterministic s
@@ -62,7 +62,7 @@ class Spec:
 
 # the whole search's deterministic work (CP-SAT's deterministic seconds summed over its solves):
 # the bound that keeps one request within about half a minute; a search it cuts says so
-DEFAULT_WORK = 15.0
+DEFAULT_WORK = 6.0
 
 
 @dataclass(frozen=True)
