@@ -86,3 +86,45 @@ def test_ctrl_c_to_a_report_with_workers_is_130(tmp_path_factory, tmp_path):
     assert proc.returncode == 130, err
     assert err.endswith("grm-atlas: interrupted\n") and "Traceback" not in err and out_text == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no report, no half-written folder
+
+
+def test_ctrl_c_midway_leaves_no_partial_result(db, monkeypatch):
+    """Interrupted after some records were formatted: nothing of them reaches stdout (the output
+    is held until the command has finished)."""
+    import atlas.store.atlas as A
+
+    real = A.row_to_record
+    seen = []
+
+    def some_then_stop(row):
+        seen.append(1)
+        if len(seen) > 3:
+            raise KeyboardInterrupt
+        return real(row)
+
+    monkeypatch.setattr(A, "row_to_record", some_then_stop)
+    for fmt in ("json", "jsonl", "csv"):
+        seen.clear()
+        for cmd in (["list", "--format", fmt], ["export", "--format", fmt]):
+            r = invoke(*cmd, "--db", db)
+            assert r.exit_code == 130 and len(seen) == 4, (cmd, r.output)
+            assert r.stdout == "", (cmd, r.stdout[:200])
+            seen.clear()
+
+
+def test_held_output_passes_through_past_its_limit():
+    import io
+
+    from atlas.cli.output import HeldOutput
+
+    out = io.StringIO()
+    h = HeldOutput(out, limit=10)
+    h.write("abc")
+    h.write("def")
+    assert out.getvalue() == ""  # held
+    h.write("ghijk")  # 11 characters: past the limit, written and passed through from now on
+    assert out.getvalue() == "abcdefghijk"
+    h.write("l")
+    assert out.getvalue() == "abcdefghijkl"
+    h.release()
+    assert out.getvalue() == "abcdefghijkl"

@@ -658,7 +658,11 @@ def export_command(dof, links, max_links, unit, jointed, jump_over, pattern, lim
 
         if fields:
             raise GRMError(f"--fields goes with the record formats, not --format {fmt}")
-        n = write_graphs(fmt, ((row.key, GRM.from_json(json.loads(row.graph))) for row in A.query(store, f)), sys.stdout)
+        from .output import HeldOutput
+
+        held = HeldOutput(sys.stdout)
+        n = write_graphs(fmt, ((row.key, GRM.from_json(json.loads(row.graph))) for row in A.query(store, f)), held)
+        held.release()
         sys.stdout.flush()
     else:
         n = write_records((export_object(A.row_to_record(r)) for r in A.query(store, f)), EXPORT.select(fields), fmt)

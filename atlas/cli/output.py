@@ -113,11 +113,53 @@ def fields_option(schema: Schema):
     return click.option("--fields", "fields", default=None, metavar="A,B,...", help=schema.help())
 
 
+class HeldOutput:
+    """Text held back from ``out`` until the command has finished (``release``), so that a command
+    stopped by Ctrl-C leaves no partial result on stdout. Past ``limit`` characters (a very large
+    export) it writes what it holds and passes the rest through, so that memory stays bounded."""
+
+    LIMIT = 64 * 1024 * 1024
+
+    def __init__(self, out, limit: int | None = None):
+        self.out, self.limit = out, self.LIMIT if limit is None else limit
+        self.parts: list[str] | None = []
+        self.size = 0
+
+    def write(self, text: str) -> int:
+        if self.parts is None:
+            return self.out.write(text)
+        self.parts.append(text)
+        self.size += len(text)
+        if self.size > self.limit:
+            self._drain()
+        return len(text)
+
+    def _drain(self) -> None:
+        parts, self.parts = self.parts, None
+        self.out.write("".join(parts))
+
+    def flush(self) -> None:  # held text is flushed by release()
+        if self.parts is None:
+            self.out.flush()
+
+    def release(self) -> None:
+        if self.parts is not None:
+            self._drain()
+        self.out.flush()
+
+
 def write_records(records: Iterable, columns: Sequence[Column], fmt: str, out=None,
                   footer: Sequence[str] | None = None) -> int:
     """Write the records in ``fmt``; returns how many. json, jsonl, csv and tsv stream (one record
-    in memory); table reads them all to size its columns. ``footer``: a last table row (a total)."""
-    out = out or sys.stdout
+    in memory, the text held until the end, see HeldOutput); table reads them all to size its
+    columns. ``footer``: a last table row (a total)."""
+    held = HeldOutput(out or sys.stdout)
+    n = _write_records(records, columns, fmt, held, footer)
+    held.release()
+    return n
+
+
+def _write_records(records, columns, fmt, out, footer) -> int:
     n = 0
     if fmt in ("json", "jsonl"):
         first = True
