@@ -322,3 +322,36 @@ def test_atlas_designs_pass_every_check_again(small_atlases, dof, pattern):
                         assert (F(d["structure_matrix"][i][cols[pc]]) == 0) == (v == "0")
             checked += 1
     assert checked
+
+
+def test_draw_writes_one_drawing_per_design(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    out = tmp_path / "out"
+    r = ok("gears", "--example", "fig3", "--pattern", FIG3, "--bevel", "5:a,d", "--spur", "2:a,b", "--max-idlers", "0",
+           "--limit", "2", "--draw", out, "-q")
+    assert sorted(p.name for p in out.iterdir()) == ["design-1.svg", "design-2.svg"]
+    for p in out.iterdir():
+        root = ET.fromstring(p.read_text())
+        assert root.tag.endswith("svg")
+        assert "z=36" in p.read_text() and "m=3" in p.read_text()  # the ring 9 of the two-module design
+    assert "wrote 2 drawings" in r.stderr
+    # the same JSON saved and drawn again gives the same drawing
+    saved = tmp_path / "saved.json"
+    saved.write_text(ok("gears", "--example", "fig3", "--pattern", FIG3, "--bevel", "5:a,d", "--spur", "2:a,b",
+                        "--max-idlers", "0", "--limit", "2", "--format", "json", "-q").stdout)
+    ok("draw", saved, "--design", "1", "-o", tmp_path / "again.svg")
+    assert (tmp_path / "again.svg").read_text() == (out / "design-1.svg").read_text()
+
+
+def test_warned_designs_rank_after_the_others():
+    """A torque gain above --max-gain is a warning, and such designs come after those without."""
+    out = gears("--example", "fig3", "--pattern", FIG3, "--max-gain", "1", "--limit", "8", "--modules", "1")
+    flags = [bool(d["warnings"]) for d in out["designs"]]
+    assert flags == sorted(flags)
+    for d in out["designs"]:
+        big = max(abs(F(x)) for row in d["structure_matrix"] for x in row)
+        if big > 1:
+            assert any("gain" in w for w in d["warnings"]), d["warnings"]
+        for p in d["pairs"]:
+            assert [F(x) for x in p["diameters_mm"]] == [F(p["module"]) * n for n in p["teeth"]]

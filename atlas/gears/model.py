@@ -290,6 +290,7 @@ class PairDesign:
             out["ring"] = self.ring
         if self.module is not None:
             out["module"] = mm(self.module)
+            out["diameters_mm"] = [mm(self.module * n) for n in self.teeth]  # pitch diameters (bevel: outer)
         return out
 
 
