@@ -345,13 +345,32 @@ def test_draw_writes_one_drawing_per_design(tmp_path):
 
 
 def test_warned_designs_rank_after_the_others():
-    """A torque gain above --max-gain is a warning, and such designs come after those without."""
-    out = gears("--example", "fig3", "--pattern", FIG3, "--max-gain", "1", "--limit", "8", "--modules", "1")
-    flags = [bool(d["warnings"]) for d in out["designs"]]
-    assert flags == sorted(flags)
-    for d in out["designs"]:
-        big = max(abs(F(x)) for row in d["structure_matrix"] for x in row)
-        if big > 1:
-            assert any("gain" in w for w in d["warnings"]), d["warnings"]
-        for p in d["pairs"]:
-            assert [F(x) for x in p["diameters_mm"]] == [F(p["module"]) * n for n in p["teeth"]]
+    """A design with a warning (near-locked, a gain above --max-gain) comes after every design
+    without one that the search found, whatever its teeth: here a hook warns of every design
+    whose [8,4] is not 18:18."""
+    from atlas.canonical import analyse
+    from atlas.gears.model import train_of
+    from atlas.gears.solve import Options, search, specs_for_pattern
+    from atlas.kinematics import tsai_matrix
+    from atlas.model import load_example
+    from atlas.pattern import parse_pattern
+
+    grm = load_example("fig3")
+    st = analyse(grm)
+    A, train = tsai_matrix(st), train_of(st)
+    specs = specs_for_pattern(A, list(grm.inputs), parse_pattern(FIG3))
+
+    def warn(d):
+        if d.pairs[4].teeth != (18, 18):
+            d.warnings = ["a warning"]
+
+    res = search(train, A, specs, Options(limit=8, modules=(Fraction(1),), max_idlers=0), physical=warn)
+    flags = [bool(f.design.warnings) for f in res.found]
+    assert flags == sorted(flags) and True in flags and False in flags
+    assert [f.design.rank for f in res.found] == list(range(1, len(res.found) + 1))
+    # and the CLI flags a gain above --max-gain; pitch diameters are m N
+    out = gears("--example", "fig3", "--pattern", FIG3, "--gain", "2,9=3/2", "--max-gain", "1", "--limit", "1")
+    (d,) = out["designs"]
+    assert d["warnings"] and F(d["structure_matrix"][1][2]) == Fraction(3, 2), d["warnings"]
+    for p in d["pairs"]:
+        assert [F(x) for x in p["diameters_mm"]] == [F(p["module"]) * n for n in p["teeth"]]
