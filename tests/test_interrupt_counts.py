@@ -18,6 +18,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SLOW_OPEN = """
 import os, signal, sys, time
 import atlas.cli.atlas_cmd as C
+import atlas.store.db as D
 from atlas.cli.main import main
 
 C.STOP_DEADLINE = 0.3
@@ -26,7 +27,7 @@ def slow_open(*a, **k):
     os.kill(os.getpid(), signal.SIGINT)
     time.sleep(20)
 
-C.open_store = slow_open
+D.open_store = slow_open  # enumerate opens the store through atlas.api, which imports it from here
 sys.argv[:] = ["grm-atlas", *sys.argv[1:]]
 main()
 """

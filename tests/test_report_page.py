@@ -12,7 +12,7 @@ from atlas_helpers import built_db, invoke
 from test_report import _need_browser, chrome, severe
 
 ROW = re.compile(r"<tr><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td><td>(\d+)</td></tr>")
-COLS = ("dof", "links", "total", "disjointed", "jointed", "jump_over")
+COLS = ("dof", "links", "total", "disjointed", "jointed", "jump_over_capable")
 
 
 @pytest.fixture(scope="module")
@@ -27,14 +27,14 @@ def _table(out):
 
 def _counts(db, *filters):
     """The counts of the GRMs `list` gives for the filters, as the counts command tabulates them."""
-    rows = json.loads(invoke("list", "--db", db, "--format", "json", "--fields", "dof,links,jointed,jump_over", *filters).stdout)
+    rows = json.loads(invoke("list", "--db", db, "--format", "json", "--fields", "dof,links,jointed,jump_over_capable", *filters).stdout)
     out = {}
     for r in rows:
         t = out.setdefault((r["dof"], r["links"]), {"dof": r["dof"], "links": r["links"], "total": 0, "disjointed": 0,
-                                                    "jointed": 0, "jump_over": 0})
+                                                    "jointed": 0, "jump_over_capable": 0})
         t["total"] += 1
         t["jointed" if r["jointed"] else "disjointed"] += 1
-        t["jump_over"] += bool(r["jump_over"])
+        t["jump_over_capable"] += bool(r["jump_over_capable"])
     return [out[k] for k in sorted(out)]
 
 
