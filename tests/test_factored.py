@@ -146,7 +146,7 @@ def test_the_enumerator_never_imports_sympy(tmp_path):
     code = (
         "import sys, multiprocessing as mp\n"
         "from click.testing import CliRunner\n"
-        "import atlas.enumerate as E\n"
+        "import atlas.enumerate.shards as E\n"  # (where the pool looks run_shard up)
         "from atlas.cli import cli\n"
         "_run = E.run_shard\n"
         "def run_shard(*a, **k):\n"

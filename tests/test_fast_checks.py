@@ -116,7 +116,7 @@ def test_vanishing_gain_denominator_falls_back_to_exact_rationals(monkeypatch):
         if want.status != "ok":
             continue
         with monkeypatch.context() as m:
-            m.setattr(E, "unitwise_mod_rows", lambda comp, vals: pow(0, -1, (1 << 61) - 1))
+            m.setattr("atlas.enumerate.evaluate.unitwise_mod_rows", lambda comp, vals: pow(0, -1, (1 << 61) - 1))
             got = E.evaluate_candidate(3, its, sup)
         assert got.status == "ok" and got.key == want.key
         checked += 1

@@ -283,7 +283,7 @@ def test_ctrl_c_as_the_pool_starts_terminates_the_pool(tmp_path):
 # thread forks another
 CRASH_AS_THE_RUN_IS_MARKED = """
 import multiprocessing, os, signal, sys, time
-import atlas.enumerate as E
+import atlas.enumerate.shards as E  # (where the pool looks run_shard up)
 from atlas.cli.main import main
 from atlas.store import atlas as A
 
