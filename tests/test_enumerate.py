@@ -183,3 +183,24 @@ def test_records_pickle_through_one_json_text_unchanged():
     odd = GRMRecord("k", 1, 2, {2: "int key"}, [["x"]], [], [{"big": 2**70}])
     back = pickle.loads(pickle.dumps(odd))
     assert back == odd and list(back.graph) == [2]
+
+
+def test_stages_import_only_earlier_stages():
+    """atlas/enumerate/ is one module per stage; each imports (at top level or inside a function)
+    only the stages before it, so any stage is usable without the later ones' code."""
+    import ast
+    from pathlib import Path
+
+    import atlas.enumerate as E
+
+    order = ["params", "items", "generate", "evaluate", "records", "shards"]
+    pkg = Path(E.__file__).parent
+    assert sorted(p.stem for p in pkg.glob("*.py")) == sorted(order + ["__init__"])
+    for k, stage in enumerate(order):
+        tree = ast.parse((pkg / f"{stage}.py").read_text(encoding="utf-8"))
+        used = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 1}
+        assert None not in used, f"{stage} imports the package itself"
+        assert used <= set(order[:k]), f"{stage} imports {sorted(used - set(order[:k]))}"
+        assert not any(isinstance(n, ast.Import) and any(a.name.startswith("atlas.enumerate") for a in n.names) for n in ast.walk(tree))
+    # the package's names are the stages' own objects (pickles name the stage module)
+    assert E.GRMRecord.__module__ == "atlas.enumerate.records" and E.run_shard is E.shards.run_shard
