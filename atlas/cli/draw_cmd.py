@@ -93,6 +93,8 @@ def draw_command(file, example, output, fmt, units, db, design):
         _draw_saved_design(saved, design, output, units)
         return
     if design is not None:
+        if file is not None and file != "-" and not os.path.exists(file):
+            raise GRMError(f"no such file: {file}")
         raise GRMError("--design: FILE is not a saved `gears --format json` (it has no 'designs' key)")
     to_stdout = output == "-"
     if not to_stdout:
