@@ -38,11 +38,14 @@ class Progress:
             click.echo("", err=True)
 
 
-def null_progress(used: float, total: float) -> None:
-    return None
+class NullProgress:
+    """-q: no progress."""
 
+    def __call__(self, used: float, total: float) -> None:
+        return None
 
-null_progress.close = lambda: None
+    def close(self) -> None:
+        return None
 
 
 def key_of(grm) -> str:
@@ -100,7 +103,7 @@ def gears_command(target, example, pattern, jump_over, teeth, modules, pressure_
         raise click.UsageError("give --pattern P or --jump-over JOINT:INPUT (one of them)")
     grm = resolve_grm(target, example, db)
     label = example or (target if target in ("-",) or not looks_like_key(target) else key_of(grm))
-    progress = null_progress if quiet else Progress("gears")
+    progress = NullProgress() if quiet else Progress("gears")
     try:
         r = run(grm, label=label, pattern=pattern, jump_over=jump_over, teeth=teeth, max_idlers=max_idlers,
                 share=share, spur=spur, bevel=bevel, gains=gains, gain_tolerance=gain_tolerance, limit=limit,

@@ -13,7 +13,7 @@ from ..exprs import parse
 from ..jumpover import _ev, condition_holds, evaluate
 from ..kinematics import det_numeric
 from ..model import GRMError
-from .model import RING_MIN_DIFF, Design, Train, geometry_ok
+from .model import RING_MIN_DIFF, Design, Train, geometry_ok, two_cos
 
 CHECKS = (
     "teeth_in_bounds", "kinds_follow_geometry", "signs_follow_kinds", "ring_clearance", "modules", "centre_distances",
@@ -139,7 +139,7 @@ def _shared_ok(train: Train, d: Design, shaft_angle=90) -> bool:
                 return False  # one pitch cone: the pairs of one carrier only
             # one pitch cone: partners on one side have equal teeth; two coaxial partners mesh from
             # opposite sides (opposite signs), their teeth N_b - N_a = +-2 cos(S) N_L
-            two_cos = {90: 0, 60: 1, 120: -1}.get(shaft_angle)
+            tc = two_cos(shaft_angle)
             by_group: dict[int, list] = {}
             for e in ends:
                 by_group.setdefault(train.pairs[e.pair].group, []).append(e)
@@ -148,10 +148,10 @@ def _shared_ok(train: Train, d: Design, shaft_angle=90) -> bool:
                 if len(es) > 2:
                     return False
                 if len(es) == 2:
-                    if pds[es[0].pair].sign == pds[es[1].pair].sign or two_cos is None:
+                    if pds[es[0].pair].sign == pds[es[1].pair].sign or tc is None:
                         return False
                     na, nb = teeth_of_end[es[0].index ^ 1], teeth_of_end[es[1].index ^ 1]
-                    if abs(na - nb) != abs(two_cos) * g.teeth:
+                    if abs(na - nb) != abs(tc) * g.teeth:
                         return False
                 sides.append(min(teeth_of_end[e.index ^ 1] for e in es))
             if len(set(sides)) > 1:

@@ -51,6 +51,12 @@ def min_ring_teeth(pressure_angle: Fraction) -> int:
     return math.ceil(2 * float(ADDENDUM) / (1 - c) - 1e-9)
 
 
+def two_cos(shaft_angle) -> int | None:
+    """2 cos S for the shaft angles where it is rational (Niven: 60, 90, 120 degrees), else None:
+    the teeth of a shared bevel gear's two coaxial partners differ by 2 cos(S) times its own."""
+    return {Fraction(60): 1, Fraction(90): 0, Fraction(120): -1}.get(Fraction(shaft_angle))
+
+
 def default_teeth(pressure_angle: Fraction = DEFAULT_PRESSURE_ANGLE) -> tuple[int, int]:
     return (min_teeth(pressure_angle), DEFAULT_MAX_TEETH)
 

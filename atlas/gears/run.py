@@ -75,19 +75,26 @@ def _gains(items, inputs, n) -> tuple:
     return tuple(out)
 
 
+_GROUP = r"(-?[0-9]{1,9})\s*:\s*(\w{1,64})\s*,\s*(\w{1,64})"  # CARRIER:AXIS,AXIS
+
+
+def _group_of(train, carrier: str, a: str, b: str, what: str):
+    """The group a ``CARRIER:AXIS,AXIS`` reference names (an error naming the groups if none)."""
+    for g in train.groups:
+        if (g.carrier, g.axes) == (int(carrier), tuple(sorted((a, b)))):
+            return g
+    have = "; ".join(f"{g.carrier}:{','.join(g.axes)}" for g in train.groups)
+    raise GRMError(f"{what}: no gear pairs between these axes on this carrier (groups: {have})")
+
+
 def _geometry(train, spur, bevel) -> tuple:
     fixed = {}
-    names = {(g.carrier, g.axes): g.index for g in train.groups}
-    have = "; ".join(f"{g.carrier}:{','.join(g.axes)}" for g in train.groups)
     for opt, items, is_bevel in (("--spur", spur, False), ("--bevel", bevel, True)):
         for it in items:
-            m = re.fullmatch(r"\s*(-?[0-9]{1,9})\s*:\s*(\w{1,64})\s*,\s*(\w{1,64})\s*", it)
+            m = re.fullmatch(r"\s*" + _GROUP + r"\s*", it, re.ASCII)
             if not m:
                 raise GRMError(f"{opt} {it!r}: write CARRIER:AXIS,AXIS, e.g. 5:a,d")
-            key = (int(m.group(1)), tuple(sorted((m.group(2), m.group(3)))))
-            if key not in names:
-                raise GRMError(f"{opt} {it!r}: no gear pairs between these axes on this carrier (groups: {have})")
-            g = names[key]
+            g = _group_of(train, *m.groups(), f"{opt} {it!r}").index
             if fixed.get(g, is_bevel) != is_bevel:
                 raise GRMError(f"{opt} {it!r}: the group is also given the other geometry")
             fixed[g] = is_bevel
@@ -132,9 +139,8 @@ def _lengths(items, train, S: int) -> tuple[tuple[int, Fraction], ...]:
     ``CARRIER:AXIS,AXIS=MM`` (a group's centre distance)."""
     out: dict[int, Fraction] = {}
     by_link = {g.link_length: g for g in train.groups if g.link_length is not None}
-    names = {(g.carrier, g.axes): g for g in train.groups}
     for it in items:
-        m = re.fullmatch(r"\s*(?:(-?[0-9]{1,9})|(-?[0-9]{1,9})\s*:\s*(\w{1,64})\s*,\s*(\w{1,64}))\s*=\s*(\S{1,40})\s*", it, re.ASCII)
+        m = re.fullmatch(r"\s*(?:(-?[0-9]{1,9})|" + _GROUP + r")\s*=\s*(\S{1,40})\s*", it, re.ASCII)
         if not m:
             raise GRMError(f"--length {_cut(it)}: write LINK=MM (e.g. 2=40) or CARRIER:AXIS,AXIS=MM (e.g. 2:a,b=40)")
         if m.group(1) is not None:
@@ -145,11 +151,7 @@ def _lengths(items, train, S: int) -> tuple[tuple[int, Fraction], ...]:
                 raise GRMError(f"--length {it.strip()}: no gear pair spans link {link}'s two joint axes on one carrier "
                                f"(links with a gear-set length: {have})")
         else:
-            key = (int(m.group(2)), tuple(sorted((m.group(3), m.group(4)))))
-            g = names.get(key)
-            if g is None:
-                have = "; ".join(f"{g.carrier}:{','.join(g.axes)}" for g in train.groups)
-                raise GRMError(f"--length {it.strip()}: no gear pairs between these axes on this carrier (groups: {have})")
+            g = _group_of(train, m.group(2), m.group(3), m.group(4), f"--length {it.strip()}")
         a = _decimal(m.group(5), f"--length {it.strip().split('=')[0]}=", Fraction(1, 1000), Fraction(100000))
         if (2 * a * S).denominator != 1:
             raise GRMError(f"--length {it.strip()}: no centre distance m (N1 +- N2) / 2 with these modules is {mm(a)} mm "

@@ -33,7 +33,7 @@ from ..jumpover import JumpOver, _natural, _nonmonomial_factors, _Prepared
 from ..model import GRMError
 from .model import (ADDENDUM, DEFAULT_CLEARANCE, DEFAULT_LIMIT, DEFAULT_MAX_GAIN, DEFAULT_MAX_IDLERS, DEFAULT_PRESSURE_ANGLE,
                     DEFAULT_SHAFT_ANGLE, DEFAULT_TEETH, ISO54_FIRST, RING_MIN_DIFF, Design, Gear, PairDesign, Train,
-                    geometry_ok, min_ring_teeth, min_teeth)
+                    geometry_ok, min_ring_teeth, min_teeth, two_cos)
 
 INT_LIMIT = 2**62
 # CP-SAT's deterministic work limit per solve (about seconds on a current core): unlike a wall-clock
@@ -141,7 +141,7 @@ def sharings(train: Train, bevel: tuple[bool, ...], opts: Options):
     for key, es in sorted(families.items(), key=lambda t: t[1][0]):
         opts_here = []
         for part in _set_partitions(es):
-            if _block_ok(train, bevel, part, forced, opts.share, _two_cos(opts.shaft_angle) is not None):
+            if _block_ok(train, bevel, part, forced, opts.share, two_cos(opts.shaft_angle) is not None):
                 opts_here.append([tuple(sorted(b)) for b in part])
         choices.append(opts_here)
     for combo in itertools.product(*choices):
@@ -328,7 +328,7 @@ class _Model:
         # shared bevel gears: one pitch cone, so partners on one side have equal teeth; two coaxial
         # partners (one group) are meshed from opposite sides, with opposite signs and
         # N_b - N_a = +-2 cos(shaft angle) N_L (equal at 90 degrees)
-        two_cos = _two_cos(opts.shaft_angle)
+        tc = two_cos(opts.shaft_angle)
         for blk in self.blocks:
             if len(blk) < 2 or not bevel[T.pairs[T.ends[blk[0]].pair].group]:
                 continue
@@ -337,7 +337,7 @@ class _Model:
                 pa, pb = T.ends[a].pair, T.ends[b].pair
                 if T.pairs[pa].group == T.pairs[pb].group:
                     m.Add(self.pos[pa] != self.pos[pb])
-                    if two_cos == 0:
+                    if tc == 0:
                         m.Add(self.N[a ^ 1] == self.N[b ^ 1])
                     else:
                         d = m.NewIntVar(-hi, hi, "bd")
@@ -721,11 +721,6 @@ class Budget:
         self.used += t
         if self.progress is not None:
             self.progress(self.used, self.total)
-
-
-def _two_cos(shaft_angle: Fraction) -> int | None:
-    """2 cos S for the shaft angles where it is rational (Niven: 60, 90, 120 degrees), else None."""
-    return {Fraction(60): 1, Fraction(90): 0, Fraction(120): -1}.get(Fraction(shaft_angle))
 
 
 def d_max(opts: Options) -> int:
