@@ -54,40 +54,52 @@ def key_of(grm) -> str:
     return canonicalize(analyse(grm)).key
 
 
+def search_options(f):
+    """The gear search's options (gears, cad)."""
+    for deco in reversed(SEARCH_OPTIONS):
+        f = deco(f)
+    return f
+
+
+SEARCH_OPTIONS = [
+    click.option("--example", type=click.Choice(example_names()), help="One of the paper's GRMs shipped with the package."),
+    click.option("--pattern", default=None, metavar="P", help="Wanted structure-matrix pattern, e.g. 'x x x / 0 0 x / 0 x 0'."),
+    click.option("--jump-over", "jump_over", multiple=True, metavar="JOINT:INPUT",
+                 help="Make entry (joint, input link) zero by its jump-over condition; repeatable."),
+    click.option("--teeth", type=short_text(24), default=None, metavar="MIN-MAX",
+                 help="Teeth of every gear [default: the fewest without undercut at the pressure angle (18 at 20 degrees) to 100]."),
+    click.option("--modules", type=short_text(40), default=None, metavar="SERIES|M,M,...",
+                 help="Modules in mm: iso54 (ISO 54 first choice, the default), iso54-2, iso54-all, or a list such as 0.5,0.8,1."),
+    click.option("--pressure-angle", type=short_text(40), default=None, metavar="DEG", help="Pressure angle of every spur and bevel gear [default: 20]."),
+    click.option("--shaft-angle", type=short_text(40), default=None, metavar="DEG", help="Shaft angle of every bevel pair [default: 90]."),
+    click.option("--length", multiple=True, type=short_text(80), metavar="LINK=MM|CARRIER:AXIS,AXIS=MM",
+                 help="Fix a link's length (the centre distance between its joint axes) or a gear set's centre distance, in mm; repeatable."),
+    click.option("--planets", type=click.IntRange(1, MAX_PLANETS), default=1, show_default=True,
+                 help="Copies of every planet (a link repeated about its carrier's central axis)."),
+    click.option("--max-idlers", type=bounded(0, MAX_IDLERS), default=DEFAULT_MAX_IDLERS, show_default=True,
+                 help="Idlers per spur pair."),
+    click.option("--share", multiple=True, metavar="auto|none|LINK:PARTNER,PARTNER",
+                 help="Shared gears: auto (search chooses), none, or force one gear on LINK for these partners."),
+    click.option("--spur", multiple=True, metavar="CARRIER:AXIS,AXIS", help="These two axes of the carrier are parallel (spur)."),
+    click.option("--bevel", multiple=True, metavar="CARRIER:AXIS,AXIS", help="These two axes of the carrier intersect (bevel)."),
+    click.option("--gain", "gains", multiple=True, type=short_text(80), metavar="ROW,COL=VALUE",
+                 help="Wanted torque gain A[joint, input link] (exact); repeatable."),
+    click.option("--gain-tolerance", type=short_text(MAX_NUMBER_CHARS), default="0", metavar="REL",
+                 help="Accept gains within this relative error, ranked by it [default: 0, exact]."),
+    click.option("--limit", type=bounded(1, MAX_LIMIT), default=DEFAULT_LIMIT, show_default=True, help="Designs to show."),
+    click.option("--per-geometry/--no-per-geometry", default=False, show_default=True,
+                 help=f"Also give the best design of every geometry (each group spur or bevel) left open, "
+                      f"when there are at most {MAX_GEOMETRIES} (within its own --work bound)."),
+    click.option("--max-gain", type=short_text(40), default=None, metavar="G",
+                 help="Designs with a torque gain |A entry| above G, or a near-locked differential, get a warning and rank last [default: 20]."),
+    click.option("--work", type=click.FloatRange(0.1, 3600), default=DEFAULT_WORK, show_default=True,
+                 help="Bound on the search's work, in CP-SAT deterministic seconds (the same on any machine)."),
+]
+
+
 @click.command("gears")
 @click.argument("target", metavar="KEY|FILE", required=False)
-@click.option("--example", type=click.Choice(example_names()), help="One of the paper's GRMs shipped with the package.")
-@click.option("--pattern", default=None, metavar="P", help="Wanted structure-matrix pattern, e.g. 'x x x / 0 0 x / 0 x 0'.")
-@click.option("--jump-over", "jump_over", multiple=True, metavar="JOINT:INPUT",
-              help="Make entry (joint, input link) zero by its jump-over condition; repeatable.")
-@click.option("--teeth", type=short_text(24), default=None, metavar="MIN-MAX",
-              help="Teeth of every gear [default: the fewest without undercut at the pressure angle (18 at 20 degrees) to 100].")
-@click.option("--modules", type=short_text(40), default=None, metavar="SERIES|M,M,...",
-              help="Modules in mm: iso54 (ISO 54 first choice, the default), iso54-2, iso54-all, or a list such as 0.5,0.8,1.")
-@click.option("--pressure-angle", type=short_text(40), default=None, metavar="DEG", help="Pressure angle of every spur and bevel gear [default: 20].")
-@click.option("--shaft-angle", type=short_text(40), default=None, metavar="DEG", help="Shaft angle of every bevel pair [default: 90].")
-@click.option("--length", multiple=True, type=short_text(80), metavar="LINK=MM|CARRIER:AXIS,AXIS=MM",
-              help="Fix a link's length (the centre distance between its joint axes) or a gear set's centre distance, in mm; repeatable.")
-@click.option("--planets", type=click.IntRange(1, MAX_PLANETS), default=1, show_default=True,
-              help="Copies of every planet (a link repeated about its carrier's central axis).")
-@click.option("--max-idlers", type=bounded(0, MAX_IDLERS), default=DEFAULT_MAX_IDLERS, show_default=True,
-              help="Idlers per spur pair.")
-@click.option("--share", multiple=True, metavar="auto|none|LINK:PARTNER,PARTNER",
-              help="Shared gears: auto (search chooses), none, or force one gear on LINK for these partners.")
-@click.option("--spur", multiple=True, metavar="CARRIER:AXIS,AXIS", help="These two axes of the carrier are parallel (spur).")
-@click.option("--bevel", multiple=True, metavar="CARRIER:AXIS,AXIS", help="These two axes of the carrier intersect (bevel).")
-@click.option("--gain", "gains", multiple=True, type=short_text(80), metavar="ROW,COL=VALUE",
-              help="Wanted torque gain A[joint, input link] (exact); repeatable.")
-@click.option("--gain-tolerance", type=short_text(MAX_NUMBER_CHARS), default="0", metavar="REL",
-              help="Accept gains within this relative error, ranked by it [default: 0, exact].")
-@click.option("--limit", type=bounded(1, MAX_LIMIT), default=DEFAULT_LIMIT, show_default=True, help="Designs to show.")
-@click.option("--per-geometry/--no-per-geometry", default=False, show_default=True,
-              help=f"Also give the best design of every geometry (each group spur or bevel) left open, "
-                   f"when there are at most {MAX_GEOMETRIES} (within its own --work bound).")
-@click.option("--max-gain", type=short_text(40), default=None, metavar="G",
-              help="Designs with a torque gain |A entry| above G, or a near-locked differential, get a warning and rank last [default: 20].")
-@click.option("--work", type=click.FloatRange(0.1, 3600), default=DEFAULT_WORK, show_default=True,
-              help="Bound on the search's work, in CP-SAT deterministic seconds (the same on any machine).")
+@search_options
 @click.option("--draw", "draw_dir", default=None, metavar="DIR", help="Write each design's functional representation as DIR/design-N.svg.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)

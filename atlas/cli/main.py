@@ -23,6 +23,10 @@ LAZY: dict[str, tuple[str, str]] = {
     "analyze": ("atlas.cli.analyze_cmd:analyze_command",
                 "Analyse the GRM in FILE (JSON; '-' reads stdin): validation, canonical form, key, "
                 "decomposition into units, structure matrix unit by unit and by Tsai's method, torques, jump-over."),
+    "cad": ("atlas.cli.cad_cmd:cad_command",
+            "Write design N of a gear train as a 3D model (STEP, glTF or STL): involute gears with bores "
+            "and hubs, shafts, carrier plates; then check it for clashes with the CAD kernel (pip install "
+            "'grm-atlas[cad]')."),
     "counts": ("atlas.cli.atlas_cmd:counts_command",
                "Table of the atlas: GRMs per DOF and number of links (total, disjointed, jointed, jump-over capable)."),
     "design": ("atlas.cli.design_cmd:design_command",
