@@ -103,7 +103,7 @@ def _cyl(r, z0, z1, x=0.0, y=0.0, r_in=0.0):
 def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
     """The solids of design ``rank`` of a saved ``grm-atlas gears --format json``."""
     import py_gearworks as gw
-    from build123d import Align, Box, Cylinder, Location, Pos, Vector
+    from build123d import Align, Box, Cylinder, Location
 
     grm, train, design, options, title = saved_parts(saved, rank)
     L = stack_order(plan(grm, design, options), design)
@@ -261,7 +261,7 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
         ax = s["axis"]
         apex_z = z0[slab] - bs["zmin"]
         x0, y0 = L.xy[ax]
-        U = _post_direction(L, s, z0, height, by_gear, (x0, y0))
+        U = _post_direction(L, s, (x0, y0))
         rot = _rotation_to(U)
         for gi, (solid, gear, axis_dir, lab) in bs["gears"].items():
             solid = solid.rotate(_z_axis(), rot).moved(Location((x0, y0, apex_z)))
@@ -276,7 +276,6 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
         posts[s_i] = (U, apex_z, bs)
 
     # ---- shafts and tubes of every link on every vertical axis
-    base_axes = [lab for lab, c in L.carrier_of_axis.items() if c == grm.base]
     for lab, order in L.nesting.items():
         x, y = L.xy[lab]
         c = L.carrier_of_axis[lab]
@@ -388,17 +387,19 @@ def _rotation_to(U) -> float:
     return math.degrees(math.atan2(U[1], U[0]))
 
 
-def _post_direction(L, s, z0, height, by_gear, apex_xy):
-    """The horizontal direction of a bevel set's partner axis: of -y, +y, -x, +x the first whose
-    post keeps farthest from the other vertical axes' gears (the arm lies along +x)."""
-    best, best_d = None, -1e9
+def _post_direction(L, s, apex_xy):
+    """The horizontal direction of a bevel set's partner axis: of -y, +y, -x, +x, the first that
+    keeps farthest from the other vertical axes (a point behind the direction does not count; the
+    arm lies along +x)."""
+    best, best_d = None, -1.0
     for U in ((0.0, -1.0), (0.0, 1.0), (-1.0, 0.0), (1.0, 0.0)):
-        d = 1e9
+        d = math.inf
         for lab, (x, y) in L.xy.items():
-            if lab == s["axis"]:
+            dx, dy = x - apex_xy[0], y - apex_xy[1]
+            if lab == s["axis"] or dx * U[0] + dy * U[1] <= 0:
                 continue
-            d = min(d, abs((x - apex_xy[0]) * U[1] - (y - apex_xy[1]) * U[0]) if (x - apex_xy[0]) * U[0] + (y - apex_xy[1]) * U[1] > 0 else 1e9)
-        if d > best_d + 1e-9:
+            d = min(d, abs(dx * U[1] - dy * U[0]))  # distance of the axis from the post's line
+        if d > best_d:
             best, best_d = U, d
     return best
 
