@@ -6,7 +6,10 @@ decompositions), and the page renders cards from it in batches as the user scrol
 an anchor: index.html#KEY opens the page on its card. DIR/svg/KEY.svg is its drawing, written as
 SVG text straight from the project's layout (:func:`atlas.draw.svg_text`, no matplotlib figure).
 The pattern search has the CLI's semantics (``atlas.pattern``: 0 / x / *, column order free), ported
-to the page's JavaScript. No server and no network: open index.html."""
+to the page's JavaScript. With saved gear-train designs (``models``), a GRM's card also shows each
+design's 3D model in the vendored ``<model-viewer>`` (DIR/model-viewer/), its GLB at
+DIR/3d/KEY-N.glb and, for pages opened from disk, as the script DIR/3d/KEY-N.glb.js (see
+:mod:`atlas.view3d`). No server and no network: open index.html."""
 from __future__ import annotations
 
 import html
@@ -17,12 +20,15 @@ import shutil
 import signal
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable, Sequence
 
 from .enumerate import GRMRecord
 from .exprs import parse
 from .model import GRM, GRMError
 from .ratfun import FR
+
+if TYPE_CHECKING:
+    from .view3d import DesignModel
 
 _SUB = re.compile(r"(<msub><mi>e</mi><mrow><mi>[^<]*</mi>)<mo> </mo>")
 
@@ -80,6 +86,9 @@ table.counts td,table.counts th{border:1px solid #bbb;padding:.15em .6em;text-al
 .dec{font-size:.8em;color:#333}
 math{font-size:1.05em;margin:.4em 0;font-family:""" + MATH_FONTS + """}
 #more{height:40px;margin:1em;color:#777}
+.model3d{margin:.4em 0}
+.model3d model-viewer{width:100%;height:300px;background:#f4f4f4;border:1px solid #eee}
+.model3d figcaption{font-size:.8em;color:#333}
 """
 
 # The pattern matcher is atlas/pattern.py's, line for line: parse_pattern, Pattern.assignments
@@ -143,6 +152,31 @@ var SORTS = {
   jump: function(a, b){ return b.c.length - a.c.length || a.ord - b.ord; }
 };
 function esc(s){ return String(s).replace(/[&<>"]/g, function(c){ return {'&':'&amp;','<':'&lt;','>':'&gt;','"':'&quot;'}[c]; }); }
+var MODELS = window.ATLAS_MODELS || {}, GLB_URLS = {};
+function models(g){
+  return (MODELS[g.k] || []).map(function(m){
+    return '<figure class="model3d"><model-viewer data-glb="' + m.n + '" camera-controls alt="3D model, ' + esc(m.c) + '"></model-viewer>'
+      + '<figcaption>' + esc(m.c) + ' (<a href="3d/' + m.n + '.glb" download>GLB</a>)</figcaption></figure>';
+  }).join('');
+}
+// The GLB comes as a script (3d/NAME.glb.js): a page opened from disk may not fetch the .glb file
+function showModels(el){
+  el.querySelectorAll('model-viewer[data-glb]').forEach(function(mv){
+    var name = mv.getAttribute('data-glb');
+    function show(){
+      if (!GLB_URLS[name]){
+        var b = atob(window.ATLAS_GLB[name]), u = new Uint8Array(b.length);
+        for (var i = 0; i < b.length; i++) u[i] = b.charCodeAt(i);
+        GLB_URLS[name] = URL.createObjectURL(new Blob([u], {type: 'model/gltf-binary'}));
+      }
+      mv.src = GLB_URLS[name];
+    }
+    if (window.ATLAS_GLB && window.ATLAS_GLB[name]) return show();
+    var s = document.createElement('script');
+    s.src = '3d/' + name + '.glb.js'; s.onload = show;
+    document.head.appendChild(s);
+  });
+}
 function card(g){
   var el = document.createElement('div');
   el.className = 'card'; el.id = g.k;
@@ -152,10 +186,12 @@ function card(g){
     + '<div class="meta">' + g.d + ' DOF, ' + g.l + ' links, ' + g.g + ' gear pairs, ' + kind
     + '; inputs [' + g.i.join(', ') + ']; units ' + esc(g.u.join(', ')) + '</div>'
     + '<img src="svg/' + g.k + '.svg" alt="graph of GRM ' + g.k + '" loading="lazy" width="430" height="240">'
+    + models(g)
     + g.m
     + g.c.map(function(t){ return '<div class="jump">jump-over: ' + esc(t) + '</div>'; }).join('')
     + g.x.map(function(t){ return '<div class="dec">' + esc(t) + '</div>'; }).join('')
     + (g.n > g.x.length ? '<div class="dec">(+' + (g.n - g.x.length) + ' more)</div>' : '');
+  if (MODELS[g.k]) showModels(el);
   return el;
 }
 function renderMore(upto){
@@ -274,8 +310,12 @@ def _chunks(it, n):
 
 
 def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict] | None = None, title: str = "grm-atlas",
-                 progress: Callable[[int], None] | None = None, full_layout: bool = False, jobs: int = 1) -> int:
+                 progress: Callable[[int], None] | None = None, full_layout: bool = False, jobs: int = 1,
+                 models: Sequence[DesignModel] = ()) -> int:
     """Write DIR/index.html, DIR/data.js and DIR/svg/<key>.svg; returns the number of GRMs.
+
+    ``models`` (:func:`atlas.view3d.build_models`) are shown on their GRMs' cards, each of which
+    must be among ``records`` (GRMError otherwise, and nothing is written).
 
     Drawings use the quick layout (:func:`atlas.draw.layout` with ``quick=True``) unless
     ``full_layout``; with ``jobs`` > 1 they are laid out by that many processes (the same bytes:
@@ -289,7 +329,7 @@ def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict] | N
     if part.exists():
         shutil.rmtree(part)
     try:
-        n = _write_files(part, records, counts, title, progress, full_layout, jobs)
+        n = _write_files(part, records, counts, title, progress, full_layout, jobs, models)
         _replace(part, out)
     except BaseException:
         shutil.rmtree(part, ignore_errors=True)
@@ -297,7 +337,7 @@ def write_report(out: Path, records: Iterable[GRMRecord], counts: list[dict] | N
     return n
 
 
-REPORT_FILES = {"index.html", "data.js", "atlas.json", "svg"}
+REPORT_FILES = {"index.html", "data.js", "atlas.json", "svg", "3d", "model-viewer"}
 
 
 def _check_replaceable(out: Path) -> None:
@@ -328,9 +368,9 @@ def _replace(part: Path, out: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def _write_files(out: Path, records, counts, title, progress, full_layout, jobs) -> int:
+def _write_files(out: Path, records, counts, title, progress, full_layout, jobs, models) -> int:
     (out / "svg").mkdir(parents=True)
-    n, dofs, links, units, tally = 0, set(), set(), set(), {}
+    n, dofs, links, units, tally, keys = 0, set(), set(), set(), {}, set()
     pool = None
     if jobs > 1:
         import multiprocessing
@@ -346,6 +386,7 @@ def _write_files(out: Path, records, counts, title, progress, full_layout, jobs)
                 files = pool.map(_card_files, args, chunksize=4) if pool else map(_card_files, args)
                 for rec, (svg, line) in zip(chunk, files):
                     n = _write_card(out, data, rec, svg, line, n, dofs, links, units, progress)
+                    keys.add(rec.key)
                     t = tally.setdefault((rec.dof, rec.links), [0, 0, 0])
                     t[0] += 1
                     t[1] += bool(rec.jointed)
@@ -361,8 +402,27 @@ def _write_files(out: Path, records, counts, title, progress, full_layout, jobs)
     if counts is None:  # the GRMs of this report, not the whole atlas (a filtered report)
         counts = [{"dof": d, "links": nl, "total": t, "disjointed": t - j, "jointed": j, "jump_over_capable": o}
                   for (d, nl), (t, j, o) in sorted(tally.items())]
-    _write_page(out, n, counts, title, dofs, links, units)
+    _write_models(out, models, keys)
+    _write_page(out, n, counts, title, dofs, links, units, models)
     return n
+
+
+def _write_models(out: Path, models, keys) -> None:
+    """DIR/3d/<KEY>-<N>.glb and .glb.js of each model, and the viewer in DIR/model-viewer/."""
+    if not models:
+        return
+    from .view3d import VIEWER_DIR, VIEWER_FILES, glb_script
+
+    for m in models:
+        if m.key not in keys:
+            raise GRMError(f"--design {m.source}: its GRM {m.key} is not among the report's GRMs")
+    (out / "3d").mkdir()
+    for m in models:
+        (out / "3d" / f"{m.name}.glb").write_bytes(m.glb)
+        (out / "3d" / f"{m.name}.glb.js").write_text(glb_script(m), encoding="ascii")
+    (out / "model-viewer").mkdir()
+    for name in VIEWER_FILES:
+        shutil.copyfile(VIEWER_DIR / name, out / "model-viewer" / name)
 
 
 def _write_card(out, data, rec, svg, line, n, dofs, links, units, progress) -> int:
@@ -376,7 +436,18 @@ def _write_card(out, data, rec, svg, line, n, dofs, links, units, progress) -> i
     return n + 1
 
 
-def _write_page(out, n, counts, title, dofs, links, units) -> None:
+def _models_script(models) -> str:
+    """The viewer's script and each GRM's models (name, caption), for the page's JavaScript."""
+    if not models:
+        return ""
+    from .view3d import VIEWER_JS, by_key
+
+    table = {k: [{"n": m.name, "c": m.caption} for m in ms] for k, ms in by_key(models).items()}
+    text = json.dumps(table, separators=(",", ":"), ensure_ascii=False).replace("</", "<\\/")
+    return f'<script src="model-viewer/{VIEWER_JS}"></script>\n<script>window.ATLAS_MODELS = {text};</script>\n'
+
+
+def _write_page(out, n, counts, title, dofs, links, units, models=()) -> None:
     from .units import _order, get
 
     rows = "".join(
@@ -411,7 +482,7 @@ def _write_page(out, n, counts, title, dofs, links, units) -> None:
 <div id="cards"></div>
 <div id="more"></div>
 <script src="data.js"></script>
-<script>{JS}</script>
+{_models_script(models)}<script>{JS}</script>
 </body></html>
 """
     (out / "index.html").write_text(page, encoding="utf-8")
