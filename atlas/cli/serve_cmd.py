@@ -20,7 +20,10 @@ def _ro_url(path: str) -> str:
 @click.option("--port", type=click.IntRange(1, 65535), default=8001, show_default=True, help="TCP port.")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind (the default answers this machine only).")
-def serve_command(db, port, host):
+@click.option("--design", "designs", multiple=True, metavar="SAVED.json[#N]",
+              help="Show the 3D models of a saved `gears --format json` on its GRM's page: every design, or "
+                   "design N with #N (repeatable; needs pip install 'grm-atlas[cad]'). Built once, at start.")
+def serve_command(db, port, host, designs):
     """Browse the atlas in Datasette (pip install 'grm-atlas[serve]'): tables and views with facets,
     canned queries (pattern, unit, jump-over by size), a page per GRM at /-/grm/KEY. Read-only
     (immutable mode); SQLite atlases only. Ctrl-C stops it."""
@@ -39,7 +42,17 @@ def serve_command(db, port, host):
         import uvicorn
     except ImportError:
         raise GRMError("serve needs Datasette: pip install 'grm-atlas[serve]'") from None
+    from ..store import atlas as A
+    from ..view3d import build_models, read_designs
+
+    refs = read_designs(designs)
     store = open_store(db)  # an atlas, not newer than this code
+    for ref in refs:  # each design's GRM must have a page
+        try:
+            A.by_prefix(store, ref.key)
+        except GRMError:
+            store.close()
+            raise GRMError(f"--design {ref.source}: its GRM {ref.key} is not in the atlas {path}") from None
     with store.engine.connect() as conn:
         from sqlalchemy import text
 
@@ -51,8 +64,14 @@ def serve_command(db, port, host):
     from ..serve.app import build
 
     path = os.path.abspath(path)
-    ds = build(path, _ro_url(path))
     sock = _bind(host, port)  # before saying "serving": a busy port is one line, exit 2
+    try:
+        models = build_models(refs, progress=lambda ref: click.echo(
+            f"grm-atlas: built the 3D model of {ref.source} design {ref.rank}", err=True))
+    except BaseException:
+        sock.close()
+        raise
+    ds = build(path, _ro_url(path), models)
     click.echo(f"grm-atlas: serving {path} read-only at http://{host}:{port}/ (Ctrl-C stops)", err=True)
     # Server.run, not uvicorn.run: that one swallows the KeyboardInterrupt that the server raises
     # again once it has shut down on Ctrl-C, and the command would end with exit 0

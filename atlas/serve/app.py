@@ -103,9 +103,10 @@ def metadata(store_url: str) -> dict:
     }
 
 
-def build(path: str, store_url: str):
+def build(path: str, store_url: str, models=()):
     """The Datasette app for the atlas file at ``path`` (``store_url``: its read-only SQLAlchemy URL,
-    which the plugin's pages read GRM records through)."""
+    which the plugin's pages read GRM records through); ``models`` (:class:`atlas.view3d.DesignModel`)
+    are shown on their GRMs' pages."""
     from datasette.app import Datasette
     from datasette.database import Database
     from datasette.plugins import pm
@@ -120,4 +121,5 @@ def build(path: str, store_url: str):
         settings={"sql_time_limit_ms": 20000, "facet_time_limit_ms": 2000, "default_page_size": 50},
     )
     ds.add_database(Database(ds, path=str(path), is_mutable=False), name=DB_NAME)
+    plugin.set_models(ds, models)
     return ds

@@ -3,6 +3,9 @@
 - ``/-/grm/KEY``: one GRM's page (a unique key prefix redirects to the full key): its drawing
   (SVG from the project's layout, drawn on first request and cached), the structure matrix as
   MathML, the jump-over conditions, every decomposition, links to its JSON and its row;
+- with ``serve --design SAVED.json``: the page shows each design's 3D model in the vendored
+  ``<model-viewer>`` (served at ``/-/grm-atlas/model-viewer-umd.min.js``), its GLB at
+  ``/-/grm/KEY/design-N.glb``; the models are built once, when the server starts;
 - ``/-/grm/KEY.svg``, ``/-/grm/KEY.json`` (the GRM's record: the fields of ``grm-atlas export``
   and ``show --format json``, from :meth:`atlas.enumerate.GRMRecord.to_json`);
 - SQL function ``grm_matches_pattern(pattern_or_matrix_json, pattern)``: the CLI's pattern match
@@ -12,6 +15,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
+import weakref
 from functools import lru_cache
 
 from datasette import hookimpl
@@ -130,6 +135,20 @@ def menu_links(datasette, actor):
 # ------------------------------------------------------------------ GRM pages
 
 _STORES: dict = {}
+# the 3D models of each Datasette instance (atlas.serve.app.build): {key: {rank: DesignModel}}
+_MODELS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+VIEWER_PATH = "/-/grm-atlas/model-viewer-umd.min.js"
+
+
+def set_models(datasette, models) -> None:
+    table: dict = {}
+    for m in models:
+        table.setdefault(m.key, {})[m.rank] = m
+    _MODELS[datasette] = table
+
+
+def _models(datasette, key: str) -> dict:
+    return _MODELS.get(datasette, {}).get(key, {})
 
 
 def _store(datasette):
@@ -186,6 +205,9 @@ async def grm_page(datasette, request):
         "row_url": datasette.urls.path(f"/{DB_NAME}/atlas_grms?key={rec.key}"),
         "json_url": datasette.urls.path(f"/-/grm/{rec.key}.json"),
         "svg_url": datasette.urls.path(f"/-/grm/{rec.key}.svg"),
+        "models": [{"rank": r, "caption": m.caption, "url": datasette.urls.path(f"/-/grm/{rec.key}/design-{r}.glb")}
+                   for r, m in sorted(_models(datasette, rec.key).items())],
+        "viewer_url": datasette.urls.path(VIEWER_PATH),
     }
     return Response.html(await datasette.render_template("grm.html", context, request=request))
 
@@ -205,9 +227,32 @@ async def grm_json(datasette, request):
     return Response.json(rec.to_json())
 
 
+async def grm_glb(datasette, request):
+    from datasette.utils.asgi import NotFound, Response
+
+    from ..view3d import GLB_TYPE
+
+    key, rank = request.url_vars["key"].lower(), int(request.url_vars["rank"])
+    model = _models(datasette, key).get(rank)
+    if model is None:
+        raise NotFound(f"no 3D model of design {rank} of GRM {key} (serve --design SAVED.json adds them)")
+    return Response(model.glb, content_type=GLB_TYPE, headers={"Cache-Control": "max-age=3600"})
+
+
+async def viewer_js(datasette, request):
+    from datasette.utils.asgi import Response
+
+    from ..view3d import viewer_bytes
+
+    return Response(viewer_bytes(), content_type="text/javascript; charset=utf-8",
+                    headers={"Cache-Control": "max-age=86400"})
+
+
 @hookimpl
 def register_routes():
     return [
+        (rf"^/-/grm/(?P<key>{KEY_RE})/design-(?P<rank>[0-9]{{1,6}})\.glb$", grm_glb),
+        ("^" + re.escape(VIEWER_PATH) + "$", viewer_js),
         (rf"^/-/grm/(?P<key>{KEY_RE})\.svg$", grm_svg),
         (rf"^/-/grm/(?P<key>{KEY_RE})\.json$", grm_json),
         (rf"^/-/grm/(?P<key>{KEY_RE})$", grm_page),
