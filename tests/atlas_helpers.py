@@ -141,16 +141,22 @@ def free_port() -> int:
 
 
 @contextmanager
-def serving(db, timeout: float = 60):
-    """`grm-atlas serve --db DB` on a free port of 127.0.0.1, once it answers: yields (base URL,
-    the process); terminated on exit unless it has ended."""
+def serving(db, timeout: float = 60, extra=(), glb_dir=None):
+    """`grm-atlas serve --db DB EXTRA...` on a free port of 127.0.0.1, once it answers: yields
+    (base URL, the process); terminated on exit unless it has ended. With ``glb_dir``, 3D models
+    are read from glb_dir/<rank>.glb (tests/glb_samples.install) instead of built by the CAD extra."""
     import subprocess
     import sys
     import time
     import urllib.request
 
     port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "atlas.cli", "serve", "--db", str(db), "--port", str(port)],
+    cmd = [sys.executable, "-m", "atlas.cli"]
+    if glb_dir is not None:
+        here = str(Path(__file__).resolve().parent)
+        cmd = [sys.executable, "-c", f"import sys; sys.path.insert(0, {here!r}); import glb_samples; "
+               f"glb_samples.install({str(glb_dir)!r}); from atlas.cli import main; main()"]
+    proc = subprocess.Popen([*cmd, "serve", "--db", str(db), "--port", str(port), *map(str, extra)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     base = f"http://127.0.0.1:{port}"
     try:
