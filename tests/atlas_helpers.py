@@ -144,7 +144,7 @@ def free_port() -> int:
 def serving(db, timeout: float = 60, extra=(), glb_dir=None):
     """`grm-atlas serve --db DB EXTRA...` on a free port of 127.0.0.1, once it answers: yields
     (base URL, the process); terminated on exit unless it has ended. With ``glb_dir``, 3D models
-    are read from glb_dir/<rank>.glb (tests/glb_samples.install) instead of built by the CAD extra."""
+    are read from glb_dir/<rank>.glb (install in tests/glb_samples.py) instead of built by the CAD extra."""
     import subprocess
     import sys
     import time
