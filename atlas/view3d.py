@@ -9,7 +9,6 @@ when a model is built)."""
 from __future__ import annotations
 
 import base64
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
@@ -65,14 +64,12 @@ def parse_spec(spec: str) -> tuple[Path, int | None]:
 def read_saved(spec: str) -> tuple[dict, list[int]]:
     """The saved gears JSON named by ``spec`` and the ranks of the designs it asks for."""
     path, rank = parse_spec(spec)
+    from .gears.schematic import read_json
+
     try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise GRMError(f"--design {spec}: no such file: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise GRMError(f"--design {spec}: cannot read {path}: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise GRMError(f"--design {spec}: {path} is not JSON ({exc.msg} at line {exc.lineno})") from None
+        obj = read_json(path)
+    except GRMError as exc:
+        raise GRMError(f"--design {spec}: {exc}") from None
     if not isinstance(obj, dict) or not isinstance(obj.get("designs"), list) or not isinstance(obj.get("grm"), dict):
         raise GRMError(f"--design {spec}: not a saved `grm-atlas gears --format json` (it needs 'grm' and 'designs' keys)")
     ranks = [d.get("rank") for d in obj["designs"] if isinstance(d, dict)]

@@ -1157,20 +1157,23 @@ def saved_parts(obj: dict, rank: int = 1):
     return grm, train, design, obj.get("options") or {}, title
 
 
+def read_json(path) -> object:
+    """The parsed JSON file at ``path``; a missing, unreadable or malformed file is a GRMError
+    naming it."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise GRMError(f"no such file: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GRMError(f"cannot read {path}: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise GRMError(f"{path}: not JSON ({exc.msg} at line {exc.lineno})") from None
+
+
 def draw_design_file(path_or_dict, rank: int = 1) -> str:
     """The SVG of design ``rank`` of a saved `grm-atlas gears --format json` (a path or the dict)."""
-    if isinstance(path_or_dict, dict):
-        obj = path_or_dict
-    else:
-        path = Path(path_or_dict)
-        try:
-            obj = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise GRMError(f"no such file: {path}") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise GRMError(f"cannot read {path}: {exc}") from None
-        except json.JSONDecodeError as exc:
-            raise GRMError(f"{path}: not JSON ({exc.msg} at line {exc.lineno})") from None
+    obj = path_or_dict if isinstance(path_or_dict, dict) else read_json(path_or_dict)
     grm, train, design, options, title = saved_parts(obj, rank)
     return schematic_svg(grm, train, design, options, title=title)
 
