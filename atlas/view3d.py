@@ -123,16 +123,22 @@ class DesignRef:
 
 def read_designs(specs: Iterable[str]) -> list[DesignRef]:
     """The designs the ``--design`` arguments name, in their order (a design named twice once):
-    files read and checked, GRM keys computed, nothing built yet."""
-    refs, seen = [], set()
+    files read and checked, GRM keys computed, nothing built yet. Two files with a design of the
+    same rank for the same GRM are an error: its model would have one name for two designs."""
+    refs, seen = [], {}
     for spec in specs:
         saved, ranks = read_saved(spec)
         key = saved_key(saved, spec)
+        path = parse_spec(spec)[0].resolve()
         by_rank = {d.get("rank"): d for d in saved["designs"] if isinstance(d, dict)}
         for r in ranks:
-            if (key, r) not in seen:
-                seen.add((key, r))
-                refs.append(DesignRef(spec, saved, key, r, by_rank[r]))
+            if (key, r) in seen:
+                if seen[key, r] != path:  # the model's name and route, <KEY>-<N>, would be taken twice
+                    raise GRMError(f"--design {spec}: design {r} of GRM {key} is named by {seen[key, r]} too; "
+                                   f"name one design of each file with FILE#N")
+                continue
+            seen[key, r] = path
+            refs.append(DesignRef(spec, saved, key, r, by_rank[r]))
     return refs
 
 

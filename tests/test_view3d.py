@@ -52,6 +52,18 @@ def test_designs_named_by_file_and_rank():
     assert [(r.key, r.rank) for r in refs] == [(key, 1), (key, 2), (key, 3)]
     refs = V.read_designs([f"{FIG3}#2", str(FIG3), f"{FIG3}#2"])  # each design once, first-named order
     assert [r.rank for r in refs] == [2, 1, 3]
+    assert [r.rank for r in V.read_designs([f"{FIG3}#3", f"{FIG3.parent}/../data/{FIG3.name}"])] == [3, 1, 2]
+
+
+def test_two_files_with_one_name_are_refused(tmp_path):
+    other = tmp_path / "other.json"
+    other.write_text(FIG3.read_text())
+    assert [r.rank for r in V.read_designs([f"{FIG3}#1", f"{other}#2"])] == [1, 2]
+    with pytest.raises(GRMError, match=re.escape(f"--design {other}#1: design 1 of GRM {example_key('fig3')} is named by {FIG3} too")):
+        V.read_designs([str(FIG3), f"{other}#1"])
+
+
+def test_captions():
     assert V.caption(_saved()["designs"][0]) == (
         "design 1: 180 teeth; 7-8 36/18, 7-6 18/18 bevel, 6-9 18/18 bevel, 9-3 36/18 internal, 8-4 18/18")
     assert V.caption({"rank": 4, "total_teeth": 60, "pairs": [
@@ -179,15 +191,17 @@ def _orbit(drv, mv):
     return drv.execute_script("var o = arguments[0].getCameraOrbit(); return [o.theta, o.phi, o.radius]", mv)
 
 
-def _check_viewer(drv, mv):
-    """The <model-viewer> has loaded its GLB (its 'load' event), and a mouse drag turns the camera."""
+def _check_viewer(drv, mv, timeout_s: float = 20):
+    """The <model-viewer> has loaded its GLB (its 'load' event) within ``timeout_s``, and a mouse
+    drag turns the camera. (A CAD model of some 20 MB takes about 35 s in software WebGL.)"""
     from selenium.webdriver.common.action_chains import ActionChains
 
+    drv.set_script_timeout(timeout_s + 10)
     drv.execute_script("arguments[0].scrollIntoView({block: 'center'})", mv)
     loaded = drv.execute_async_script(
         "var mv = arguments[0], done = arguments[arguments.length - 1];"
         "if (mv.loaded) return done('loaded');"
-        "var t = setTimeout(function(){ done('timeout'); }, 20000);"
+        f"var t = setTimeout(function(){{ done('timeout'); }}, {int(timeout_s * 1000)});"
         "mv.addEventListener('load', function(){ clearTimeout(t); done('load'); });"
         "mv.addEventListener('error', function(e){ clearTimeout(t); done('error ' + (e.detail && e.detail.type)); });", mv)
     assert loaded in ("load", "loaded"), loaded
@@ -213,7 +227,6 @@ def test_report_viewer_in_headless_chromium(db, tmp_path, fake_cad):
     assert invoke("report", "--out", out, "--db", db, "-q", "--design", FIG3).exit_code == 0
     drv = chrome(tmp_path)
     try:
-        drv.set_script_timeout(30)
         drv.get((out / "index.html").resolve().as_uri() + "#" + key)  # opened from disk, as a user does
         card = drv.find_element(By.ID, key)
         viewers = card.find_elements(By.CSS_SELECTOR, "figure.model3d model-viewer")
@@ -279,7 +292,6 @@ def test_served_viewer_in_headless_chromium(served, tmp_path):
     key = example_key("fig3")
     drv = chrome(tmp_path)
     try:
-        drv.set_script_timeout(30)
         drv.get(f"{base}/-/grm/{key}")
         viewers = drv.find_elements(By.CSS_SELECTOR, "#grm-models model-viewer")
         assert len(viewers) == 2
