@@ -10,7 +10,6 @@ import hashlib
 import json
 import math
 import re
-import shutil
 import sys
 import urllib.error
 import urllib.request

@@ -47,12 +47,6 @@ def serve_command(db, port, host, designs):
 
     refs = read_designs(designs)
     store = open_store(db)  # an atlas, not newer than this code
-    for ref in refs:  # each design's GRM must have a page
-        try:
-            A.by_prefix(store, ref.key)
-        except GRMError:
-            store.close()
-            raise GRMError(f"--design {ref.source}: its GRM {ref.key} is not in the atlas {path}") from None
     with store.engine.connect() as conn:
         from sqlalchemy import text
 
@@ -61,6 +55,16 @@ def serve_command(db, port, host, designs):
     if version < migrations.target_version():  # the pages need the views: migrate once
         open_store(db, create=True).close()
         click.echo(f"grm-atlas: upgraded {path} to schema version {migrations.target_version()} (SQL views)", err=True)
+    if refs:  # each design's GRM must have a page
+        store = open_store(db)
+        try:
+            for ref in refs:
+                try:
+                    A.by_prefix(store, ref.key)
+                except GRMError:
+                    raise GRMError(f"--design {ref.source}: its GRM {ref.key} is not in the atlas {path}") from None
+        finally:
+            store.close()
     from ..serve.app import build
 
     path = os.path.abspath(path)
