@@ -163,3 +163,33 @@ def test_missing_extra_is_one_line(tmp_path, monkeypatch):
 
     monkeypatch.setitem(sys.modules, "py_gearworks", None)
     assert_one_line_error(invoke("cad", "--example", "fig3", "-o", tmp_path / "x.step"), "pip install 'grm-atlas[cad]'")
+
+
+def test_fig3_glb_in_the_report_viewer_of_headless_chromium(fig3, tmp_path_factory, tmp_path, monkeypatch):
+    """The real model's GLB (the fixture's, from atlas.cad) on its GRM's card of the static report,
+    opened from disk: <model-viewer> loads it with no console error and turns with the mouse."""
+    from test_report import _need_browser, chrome, severe
+    from test_view3d import _check_viewer
+
+    _need_browser()
+    import atlas.view3d as V
+    from atlas_helpers import built_db, example_key
+    from selenium.webdriver.common.by import By
+
+    glb = fig3["glb"].read_bytes()
+    monkeypatch.setattr(V, "default_glb", lambda saved, rank: glb)
+    db = built_db(tmp_path_factory, 3, 9)
+    saved = tmp_path / "fig3-saved.json"
+    saved.write_text(json.dumps(fig3["saved"]))
+    out = tmp_path / "site"
+    assert invoke("report", "--out", out, "--db", db, "-q", "--design", f"{saved}#1").exit_code == 0
+    key = example_key("fig3")
+    assert (out / "3d" / f"{key}-1.glb").read_bytes() == glb
+    drv = chrome(tmp_path)
+    try:
+        drv.get((out / "index.html").resolve().as_uri() + "#" + key)
+        mv, = drv.find_element(By.ID, key).find_elements(By.CSS_SELECTOR, "figure.model3d model-viewer")
+        _check_viewer(drv, mv, timeout_s=90)
+        assert severe(drv) == []
+    finally:
+        drv.quit()

@@ -35,6 +35,10 @@ HUB_MM = 1.0  # a hub below each gear's face (inside the gap)
 WEB_MM = 3.0  # a ring gear's web across its top
 PIN_MM = 1.5  # idler pin radius
 BLOCK_MM = 4.0  # bearing block of a bevel partner axis, along that axis
+# meshes for glTF and STL: chordal deviation in mm and angle in radians of the kernel's
+# tessellation (0.02 mm is under 2% of a module-1 tooth; finer files grow tenfold for no visible gain)
+MESH_DEFLECTION_MM = 0.02
+MESH_ANGLE_RAD = 0.3
 
 
 @dataclass
@@ -75,9 +79,10 @@ class Model:
         if low.endswith((".step", ".stp")):
             ok = export_step(c, path)
         elif low.endswith(".glb"):
-            ok = export_gltf(c, path, binary=True)
+            ok = export_gltf(c, path, binary=True, linear_deflection=MESH_DEFLECTION_MM,
+                             angular_deflection=MESH_ANGLE_RAD)
         elif low.endswith(".stl"):
-            ok = export_stl(c, path)
+            ok = export_stl(c, path, tolerance=MESH_DEFLECTION_MM, angular_tolerance=MESH_ANGLE_RAD)
         else:
             raise CadLayoutError(f"-o {path}: give a .step, .glb or .stl file")
         if ok is False:
