@@ -265,10 +265,10 @@ def test_ctrl_c_exits_130_and_prints_no_design():
 
 
 def test_the_work_bound_is_reported():
-    out = gears("--example", "fig3", "--pattern", FIG3, "--limit", "1000", "--work", "0.5")
+    out = gears("--example", "fig3", "--pattern", FIG3, "--limit", "1000", "--work", "1")
     assert out["count"]["exact"] is False
     assert any("work bound" in n for n in out["notes"])
-    r = ok("gears", "--example", "fig3", "--pattern", FIG3, "--limit", "1000", "--work", "0.5")
+    r = ok("gears", "--example", "fig3", "--pattern", FIG3, "--limit", "1000", "--work", "1")
     assert "work bound" in r.stderr
 
 
@@ -334,7 +334,7 @@ def test_draw_writes_one_drawing_per_design(tmp_path):
     for p in out.iterdir():
         root = ET.fromstring(p.read_text())
         assert root.tag.endswith("svg")
-        assert "z=36" in p.read_text() and "m=3" in p.read_text()  # the ring 9 of the two-module design
+        assert "z=40" in p.read_text() and "m=3" in p.read_text()  # the ring 9 of the two-module design
     assert "wrote 2 drawings" in r.stderr
     # the same JSON saved and drawn again gives the same drawing
     saved = tmp_path / "saved.json"
@@ -347,7 +347,7 @@ def test_draw_writes_one_drawing_per_design(tmp_path):
 def test_warned_designs_rank_after_the_others():
     """A design with a warning (near-locked, a gain above --max-gain) comes after every design
     without one that the search found, whatever its teeth: here a hook warns of every design
-    whose [8,4] is not 18:18."""
+    whose [8,4] is not 21:18."""
     from atlas.canonical import analyse
     from atlas.gears.model import train_of
     from atlas.gears.solve import Options, search, specs_for_pattern
@@ -361,7 +361,7 @@ def test_warned_designs_rank_after_the_others():
     specs = specs_for_pattern(A, list(grm.inputs), parse_pattern(FIG3))
 
     def warn(d):
-        if d.pairs[4].teeth != (18, 18):
+        if d.pairs[4].teeth != (21, 18):
             d.warnings = ["a warning"]
 
     res = search(train, A, specs, Options(limit=8, modules=(Fraction(1),), max_idlers=0), physical=warn)

@@ -165,8 +165,26 @@ def test_internal_gears_rejects_a_30_tooth_ring():
     d = _ring_variant(30, 18, "20/3")  # 20/3 (30 - 18)/2 = 40 mm, the group's centre distance
     _, checks = run(FIG3, SAMPLE_TRAIN, d)
     assert failing(checks) == ["internal_gears"]
-    ok = _ring_variant(34, 18, "5")  # 34 teeth: the least at 20 degrees; 5 (34-18)/2 = 40
+    ok = _ring_variant(40, 24, "5")  # 5 (40 - 24)/2 = 40; a pinion of 24 clears a 40-tooth ring's tip
     assert failing(run(FIG3, SAMPLE_TRAIN, ok)[1]) == []
+
+
+def test_internal_gears_rejects_involute_interference():
+    """A standard 36-tooth ring with an 18-tooth pinion at 20 degrees: the ring's tip circle
+    (r 17 m) passes inside the pinion's interference point (r 17.19 m), KHK's condition
+    z_p/z_r >= 1 - tan(alpha_a)/tan(alpha) fails (0.5 < 0.723); the difference of 18 teeth
+    meets the tooth-difference rule, so involute interference alone rejects it."""
+    from atlas.gears.model import min_pinion_teeth
+    from atlas.gears.physics import involute_clear
+
+    a = math.radians(20)
+    assert not involute_clear(36, 18, a, 1.0) and involute_clear(40, 24, a, 1.0)
+    # the search's table (KHK's ratio form) and the check's geometric form agree on every pair
+    for zr in range(34, 101):
+        for zp in range(18, zr - 11):
+            assert involute_clear(zr, zp, a, 1.0) == (zp >= min_pinion_teeth(zr, F(20))), (zr, zp)
+    d = _ring_variant(36, 18, "40/9")  # 40/9 (36 - 18)/2 = 40 mm
+    assert failing(run(FIG3, SAMPLE_TRAIN, d)[1]) == ["internal_gears"]
 
 
 def test_internal_gears_rejects_a_tooth_difference_below_12():
@@ -382,17 +400,18 @@ def _planetary(sun, planet, ring, planets):
 
 @pytest.mark.parametrize("n,ok", [(1, True), (2, True), (3, True), (4, True), (5, False), (6, False)])
 def test_planets_assembly_and_neighbour_clearance(n, ok):
-    # sun 18, ring 54: 72/n integer for 1,2,3,4,6; 6 planets of tip diameter 20 mm do not fit
-    # on a radius of 18 mm (2 * 18 * sin 30 = 18 < 20.5)
+    # sun 18, planet 24, ring 66 (a planet of 24 clears the ring's tip: no involute interference):
+    # 84/n integer for 1,2,3,4,6; 5 or 6 planets of tip diameter 26 mm do not fit on a radius of
+    # 21 mm (2 * 21 * sin 36 = 24.7 < 26.5)
     tr = train_json(FIG3, PLANET6)
-    g, checks = run(FIG3, tr, _planetary(18, 18, 54, n))
+    g, checks = run(FIG3, tr, _planetary(18, 24, 66, n))
     assert checks["planets"] is ok
-    assert [k for k in failing(checks) if k != "planets"] == ([] if n < 6 else ["planar_closure"])
+    assert [k for k in failing(checks) if k != "planets"] == ([] if n < 5 else ["planar_closure"])
     copies = [e for e in g["gears"] if e["role"] == "planet"]
     assert len(copies) == n - 1
     centres = [gear(g, 5)["placements"][0]["centre_mm"]] + [e["placements"][0]["centre_mm"] for e in copies]
     for c in centres:
-        assert math.hypot(*c) == pytest.approx(18, abs=1e-6)
+        assert math.hypot(*c) == pytest.approx(21, abs=1e-6)
 
 
 def test_planets_rejects_sun_17_ring_51_with_3_planets():

@@ -51,6 +51,20 @@ def min_ring_teeth(pressure_angle: Fraction) -> int:
     return math.ceil(2 * float(ADDENDUM) / (1 - c) - 1e-9)
 
 
+def min_pinion_teeth(ring_teeth: int, pressure_angle: Fraction) -> int:
+    """Fewest teeth of a pinion meshing a standard ring of ``ring_teeth`` without involute
+    interference (the ring's tip entering the pinion's base circle), at the standard centre
+    distance: z_p / z_r >= 1 - tan(alpha_a) / tan(alpha), cos(alpha_a) = z_r cos(alpha) /
+    (z_r - 2 h_a*) (KHK, Gear Technical Reference, internal gears: involute interference).
+    A ring too small to have a tip outside its base circle admits no pinion (ring_teeth + 1)."""
+    a = math.radians(float(pressure_angle))
+    c = ring_teeth * math.cos(a) / (ring_teeth - 2 * float(ADDENDUM)) if ring_teeth > 2 * ADDENDUM else 2.0
+    if c >= 1:
+        return ring_teeth + 1
+    tan_a = math.sqrt(1 - c * c) / c
+    return max(0, math.ceil(ring_teeth * (1 - tan_a / math.tan(a)) - 1e-9))
+
+
 def two_cos(shaft_angle) -> int | None:
     """2 cos S for the shaft angles where it is rational (Niven: 60, 90, 120 degrees), else None:
     the teeth of a shared bevel gear's two coaxial partners differ by 2 cos(S) times its own."""

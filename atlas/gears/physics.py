@@ -225,8 +225,19 @@ def _shaft_deg(ctx: _Ctx, p: dict) -> Fraction:
     return frac(ctx.groups.get(p["group"], {}).get("shaft_angle_deg", ctx.opts.shaft_angle_deg))
 
 
+def involute_clear(z_ring: int, z_pinion: int, alpha: float, addendum: float) -> bool:
+    """The ring's tip circle stays outside the pinion's interference point (where the line of
+    action touches the pinion's base circle), at the standard centre distance a = m (z_r - z_p)/2:
+    r_a^2 >= r_b^2 + (a sin alpha)^2, in modules (no involute interference)."""
+    r_tip = z_ring / 2 - addendum
+    r_base = z_ring / 2 * math.cos(alpha)
+    a = (z_ring - z_pinion) / 2
+    return r_tip * r_tip + 1e-9 >= r_base * r_base + (a * math.sin(alpha)) ** 2
+
+
 def _internal_gears(ctx: _Ctx) -> bool:
     """Ring teeth >= 2 h_a*/(1 - cos(alpha)); ring - pinion >= 12 (and ring - the idler it meshes);
+    no involute interference between the ring and the gear meshing it (:func:`involute_clear`);
     with idlers, the pinion and every idler not meshing the ring lie inside its tip circle."""
     o = ctx.opts
     rmin = 2 * float(o.addendum) / (1 - math.cos(o.alpha)) - 1e-12
@@ -250,6 +261,8 @@ def _internal_gears(ctx: _Ctx) -> bool:
         if zr - zp < RING_MIN_DIFF:
             return False
         idl = [int(z) for z in p.get("idler_teeth") or []]
+        if not involute_clear(zr, idl[0] if idl and rs == 0 else idl[-1] if idl else zp, o.alpha, float(o.addendum)):
+            return False
         if idl:
             adjacent = idl[0] if rs == 0 else idl[-1]
             if zr - adjacent < RING_MIN_DIFF:

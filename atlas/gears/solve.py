@@ -33,7 +33,7 @@ from ..jumpover import JumpOver, _natural, _nonmonomial_factors, _Prepared
 from ..model import GRMError
 from .model import (ADDENDUM, DEFAULT_CLEARANCE, DEFAULT_LIMIT, DEFAULT_MAX_GAIN, DEFAULT_MAX_IDLERS, DEFAULT_PRESSURE_ANGLE,
                     DEFAULT_SHAFT_ANGLE, DEFAULT_TEETH, ISO54_FIRST, RING_MIN_DIFF, Design, Gear, PairDesign, Train,
-                    geometry_ok, min_ring_teeth, min_teeth, two_cos)
+                    geometry_ok, min_pinion_teeth, min_ring_teeth, min_teeth, two_cos)
 
 INT_LIMIT = 2**62
 # CP-SAT's deterministic work limit per solve (about seconds on a current core): unlike a wall-clock
@@ -259,6 +259,8 @@ class _Model:
         self.ringb = [m.NewBoolVar(f"ring{i}") for i in range(len(self.blocks))]
         for i, rb in enumerate(self.ringb):
             m.Add(self.G[i] >= rmin).OnlyEnforceIf(rb)
+        # fewest teeth of a pinion (or idler) meshing a ring of N teeth without involute interference
+        self.pinion_min = [min_pinion_teeth(n, opts.pressure_angle) if n > 2 * ADDENDUM else hi + 1 for n in range(hi + 1)]
         # module classes and their modules
         self.cls = _classes(T, self.blocks)
         n_cls = max(self.cls, default=-1) + 1
@@ -300,6 +302,9 @@ class _Model:
                 m.Add(rj + rk == inn)
                 m.Add(Nj >= Nk + RING_MIN_DIFF).OnlyEnforceIf(rj)
                 m.Add(Nk >= Nj + RING_MIN_DIFF).OnlyEnforceIf(rk)
+                pmin_j, pmin_k = self._pinion_min(Nj, f"pj{p.index}"), self._pinion_min(Nk, f"pk{p.index}")
+                m.Add(Nk >= pmin_j).OnlyEnforceIf([rj, z])
+                m.Add(Nj >= pmin_k).OnlyEnforceIf([rk, z])
                 m.Add(cd == Nj + Nk).OnlyEnforceIf(ext)
                 m.Add(cd == Nj - Nk).OnlyEnforceIf(rj)
                 m.Add(cd == Nk - Nj).OnlyEnforceIf(rk)
@@ -308,6 +313,8 @@ class _Model:
                 # the pair's idlers: one size, z_min..hi teeth, 0 when there are none
                 it = m.NewIntVarFromDomain(cp_model.Domain.FromIntervals([[0, 0], [max(lo, zmin), hi]]), f"it{p.index}")
                 m.Add(it == 0).OnlyEnforceIf(z)
+                m.Add(it >= pmin_j).OnlyEnforceIf([rj, z.Not()])  # the idler meshing the ring
+                m.Add(it >= pmin_k).OnlyEnforceIf([rk, z.Not()])
                 m.Add(it >= 1).OnlyEnforceIf(z.Not())
                 isum = m.NewIntVar(0, K * hi, f"isum{p.index}")
                 m.AddMultiplicationEquality(isum, [idl, it])
@@ -393,6 +400,12 @@ class _Model:
         m.Add(x == expr)
         v = m.NewIntVar(0, self.Mvals[-1] * ub, name)
         m.AddMultiplicationEquality(v, [M, x])
+        return v
+
+    def _pinion_min(self, N, name):
+        """The fewest teeth a pinion meshing N as a ring may have (a table over N's values)."""
+        v = self.m.NewIntVar(0, self.hi + 1, name)
+        self.m.AddElement(N, self.pinion_min, v)
         return v
 
     def _sizes(self, p, Mp, Nj, Nk, ext, rj, rk, z, idl, it, cd, ha, clr, K):
