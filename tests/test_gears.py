@@ -119,7 +119,7 @@ def test_fig3_designs_meet_eq38_and_eq39_exactly():
     # a work bound that lets the summary reach every geometry
     out = gears_json("--example", "fig3", "--pattern", FIG3_PATTERN, "--per-geometry", "--work", "80")
     designs = out["designs"]
-    assert 5 <= len(designs) <= 10 and out["count"]["at_least"] >= len(designs)
+    assert 3 <= len(designs) <= 10 and out["count"]["at_least"] >= len(designs)
     # the best design of each of the 8 geometries (each of the 3 groups spur or bevel) comes too;
     # Fig. 3d's (2 spur, 5 bevel, 3 spur) and the all-spur planetary among them
     per_geo = out["best_per_geometry"]

@@ -347,7 +347,7 @@ def test_draw_writes_one_drawing_per_design(tmp_path):
 def test_warned_designs_rank_after_the_others():
     """A design with a warning (near-locked, a gain above --max-gain) comes after every design
     without one that the search found, whatever its teeth: here a hook warns of every design
-    whose [8,4] is not 21:18."""
+    whose [8,4] is not 18:18."""
     from atlas.canonical import analyse
     from atlas.gears.model import train_of
     from atlas.gears.solve import Options, search, specs_for_pattern
@@ -361,7 +361,7 @@ def test_warned_designs_rank_after_the_others():
     specs = specs_for_pattern(A, list(grm.inputs), parse_pattern(FIG3))
 
     def warn(d):
-        if d.pairs[4].teeth != (21, 18):
+        if d.pairs[4].teeth != (18, 18):
             d.warnings = ["a warning"]
 
     res = search(train, A, specs, Options(limit=8, modules=(Fraction(1),), max_idlers=0), physical=warn)

@@ -386,8 +386,9 @@ def test_bevel_cones_rejects_one_gear_with_two_pitch_cones():
 
 
 def _planetary(sun, planet, ring, planets):
-    """fig3 with carrier 5 spur: link 6 a planet meshing sun 7 and ring 9; ring 9 also meshes
-    link 3 on carrier 2 at the centre distance of [7,8]."""
+    """fig3 with carrier 5 spur: link 6 a planet meshing sun 7 and ring 9; link 9 also has a
+    second ring, meshing link 3 on carrier 2 at the centre distance of [7,8] (one ring for both
+    would put carrier 2's pinion and carrier 5's planet in one plane at one radius: mesh_planes)."""
     cd = (sun + planet) // 2
     return build_design(FIG3, [
         {"pair": [7, 8], "teeth": [cd, cd], "kind": "external"},
@@ -395,7 +396,7 @@ def _planetary(sun, planet, ring, planets):
         {"pair": [6, 9], "teeth": [planet, ring], "kind": "internal", "ring": 9},
         {"pair": [9, 3], "teeth": [ring, ring - 2 * cd], "kind": "internal", "ring": 9},
         {"pair": [8, 4], "teeth": [18, 18], "kind": "external"}],
-        shares=[(6, [[7, 6], [6, 9]]), (9, [[6, 9], [9, 3]])], planets=planets)
+        shares=[(6, [[7, 6], [6, 9]])], planets=planets)
 
 
 @pytest.mark.parametrize("n,ok", [(1, True), (2, True), (3, True), (4, True), (5, False), (6, False)])
@@ -409,7 +410,8 @@ def test_planets_assembly_and_neighbour_clearance(n, ok):
     assert [k for k in failing(checks) if k != "planets"] == ([] if n < 5 else ["planar_closure"])
     copies = [e for e in g["gears"] if e["role"] == "planet"]
     assert len(copies) == n - 1
-    centres = [gear(g, 5)["placements"][0]["centre_mm"]] + [e["placements"][0]["centre_mm"] for e in copies]
+    planet = next(e for e in g["gears"] if e["role"] == "gear" and e["link"] == 6)
+    centres = [planet["placements"][0]["centre_mm"]] + [e["placements"][0]["centre_mm"] for e in copies]
     for c in centres:
         assert math.hypot(*c) == pytest.approx(21, abs=1e-6)
 
@@ -620,3 +622,18 @@ def test_planar_closure_closes_a_quadrilateral():
     with pytest.raises(LayoutError):  # e-a 80 mm > 25 + 25 + 25
         layout(QUAD, tr, _quad([60, 100]), SAMPLE_OPTIONS)
     assert not physical_checks(QUAD, tr, _quad([60, 100]), None, SAMPLE_OPTIONS)["planar_closure"]
+
+
+def test_mesh_planes_rejects_two_gears_on_one_axis_in_one_plane():
+    """Sun 7 shared by [7,8] and [7,6], ring 9 shared by [6,9] and [9,3], planet 6 one gear: the
+    gears of 8 and of 3, both on axis b, fall in one plane."""
+    tr = train_json(FIG3, PLANET6)
+    d = build_design(FIG3, [
+        {"pair": [7, 8], "teeth": [18, 24], "kind": "external"},
+        {"pair": [7, 6], "teeth": [18, 24], "kind": "external"},
+        {"pair": [6, 9], "teeth": [24, 66], "kind": "internal", "ring": 9},
+        {"pair": [9, 3], "teeth": [66, 24], "kind": "internal", "ring": 9},
+        {"pair": [8, 4], "teeth": [18, 18], "kind": "external"}],
+        shares=[(7, [[7, 8], [7, 6]]), (6, [[7, 6], [6, 9]]), (9, [[6, 9], [9, 3]])], planets=1)
+    _, checks = run(FIG3, tr, d)
+    assert "mesh_planes" in failing(checks)

@@ -51,6 +51,8 @@ class Layout:
     order: list = field(default_factory=list)  # slabs bottom to top
     nesting: dict = field(default_factory=dict)  # vertical axis -> links outer to inner
     bevel_flip: dict = field(default_factory=dict)  # bevel set index -> True when turned over
+    above: dict = field(default_factory=dict)  # carrier -> True when its plate is above what it holds
+    web: dict = field(default_factory=dict)  # mesh plane index -> "top" or "bottom": its rings' web
 
 
 def _tree(grm: GRM):
@@ -151,6 +153,20 @@ def plan(grm: GRM, design: dict, options: dict | None = None) -> Layout:
         if g["kind"] != "bevel" and g["axis"] in bevel_axes:
             raise CadLayoutError(f"gear on link {g['link']}: a spur gear on the inclined axis {g['axis']} is not laid out")
     meshes = _spur_components(design)
+    by_gear = {g["gear"]: g for g in gears}
+    for comp in meshes:
+        on: dict = {}
+        for ref in comp:
+            if ref[0] != "gear":
+                continue
+            g = by_gear[ref[1]]
+            on.setdefault(g["axis"], []).append(g)
+        for lab, gs in sorted(on.items()):
+            ext = [g for g in gs if g["kind"] != "ring"]
+            if len(ext) > 1 or len(gs) > 2:
+                links = ", ".join(str(g["link"]) for g in gs)
+                raise CadLayoutError(f"links {links} each have a gear on axis {lab} in one mesh plane (joined by shared "
+                                     "gears): they cannot mesh there side by side; the design cannot be built as given")
     bevels = _bevel_sets(design, bevel_axes)
     return Layout(grm, parent, pivot, carrier_of_axis, xy, bevel_axes, links_on, meshes, bevels, frames)
 
@@ -232,7 +248,7 @@ def _items_on_axis(L: Layout, design: dict, flip: dict) -> dict:
         for ref in comp:
             if ref[0] == "gear":
                 g = gears[ref[1]]
-                where.setdefault((g["axis"], g["link"]), set()).add(("mesh", k))
+                where.setdefault((g["axis"], g["link"]), set()).add(("mesh", k, "ring" if g["kind"] == "ring" else "gear"))
     for s_i, s in enumerate(L.bevels):
         lo, hi = (s["above"], s["below"]) if flip.get(s_i) else (s["below"], s["above"])
         for g in lo:
@@ -250,41 +266,75 @@ def _slab(item):
 
 
 def stack_order(L: Layout, design: dict) -> Layout:
-    """Choose nesting orders and bevel sides with acyclic precedences; fill ``L.order`` (slabs
-    bottom to top), ``L.nesting`` and ``L.bevel_flip``. Raises CadLayoutError when none exists."""
+    """Choose nesting orders, bevel sides, the side of each carrier's plate and each ring's web
+    with acyclic precedences; fill ``L.order`` (slabs bottom to top), ``L.nesting``,
+    ``L.bevel_flip``, ``L.above`` and ``L.web``. Raises CadLayoutError when none exists.
+
+    A tube rises from the plate that holds it (or from the base), or hangs from a plate above
+    (``above``): along the tubes' direction the outer link's slabs come first. Two coaxial links
+    may share a mesh plane only as a ring and a gear inside it: the ring's web is then on the
+    side its own tube comes from when it is the outer link, on the far side when it is the inner."""
     vertical = sorted(lab for lab in L.links_on if lab not in L.bevel_axes)
     perms = [list(itertools.permutations(L.links_on[lab])) for lab in vertical]
-    n_flip = len(L.bevels)
+    bevel_carriers = {s["carrier"] for s in L.bevels}
+    free = sorted(c for c in set(L.carrier_of_axis.values())
+                  if c != L.grm.base and c not in bevel_carriers
+                  and any(k == c and lab not in L.bevel_axes for lab, k in L.carrier_of_axis.items()))
     tried = 0
-    for flips in itertools.product((False, True), repeat=n_flip):
-        flip = dict(enumerate(flips))
-        where = _items_on_axis(L, design, flip)
-        base_edges = _fixed_edges(L, design, where)
-        for choice in itertools.product(*perms):
-            tried += 1
-            if tried > 200000:
-                raise CadLayoutError("no stacking order of the solids found within the search bound")
-            edges = set(base_edges)
-            ok = True
-            for lab, order in zip(vertical, choice):
-                for i, outer in enumerate(order):
-                    for inner in order[i + 1:]:
-                        for a in where.get((lab, outer), ()):
-                            for b in where.get((lab, inner), ()):
-                                if _slab(a) == _slab(b):
-                                    if a[0] == "bevel" and a[2] == "below" and b[2] == "above":
+    for ups in itertools.product((False, True), repeat=len(free)):
+        above = dict(zip(free, ups))
+        for flips in itertools.product((False, True), repeat=len(L.bevels)):
+            flip = dict(enumerate(flips))
+            where = _items_on_axis(L, design, flip)
+            base_edges = _fixed_edges(L, design, where, above)
+            for choice in itertools.product(*perms):
+                tried += 1
+                if tried > 200000:
+                    raise CadLayoutError("no stacking order of the solids found within the search bound")
+                edges = set(base_edges)
+                web: dict = {}
+                ok = True
+                for lab, order in zip(vertical, choice):
+                    down = above.get(L.carrier_of_axis.get(lab), False)  # tubes hang from a plate above
+                    for i, outer in enumerate(order):
+                        for inner in order[i + 1:]:
+                            for a in where.get((lab, outer), ()):
+                                for b in where.get((lab, inner), ()):
+                                    if _slab(a) != _slab(b):
+                                        edges.add((_slab(b), _slab(a)) if down else (_slab(a), _slab(b)))
                                         continue
+                                    if a[0] == "bevel" and a[2] == "below" and b[2] == "above" and not down:
+                                        continue
+                                    if a[0] == "mesh" and {a[2], b[2]} == {"ring", "gear"}:
+                                        # outer ring: web where its tube comes from; inner ring: the far side
+                                        side = ("top" if down else "bottom") if a[2] == "ring" else ("bottom" if down else "top")
+                                        if web.setdefault(a[1], side) == side:
+                                            continue
                                     ok = False
-                                else:
-                                    edges.add((_slab(a), _slab(b)))
-            if not ok:
-                continue
-            order = _topo(_all_slabs(L), edges)
-            if order is not None:
-                L.order, L.bevel_flip = order, flip
-                L.nesting = {lab: list(o) for lab, o in zip(vertical, choice)}
-                return L
+                if not ok:
+                    continue
+                order = _topo(_all_slabs(L), edges)
+                if order is not None:
+                    L.order, L.bevel_flip, L.above = order, flip, above
+                    L.nesting = {lab: list(o) for lab, o in zip(vertical, choice)}
+                    L.web = _webs(L, design, web)
+                    return L
     raise CadLayoutError("no stacking order: the coaxial shafts would have to pass through one another")
+
+
+def _webs(L: Layout, design: dict, forced: dict) -> dict:
+    """Each ring's web side: as the nesting forces it, else on the side away from where the
+    shafts of the gear meshing it come from (a plate below: the web on top)."""
+    gears = {g["gear"]: g for g in design.get("gears", [])}
+    out = dict(forced)
+    for k, comp in enumerate(L.meshes):
+        rings = [r for r in comp if r[0] == "gear" and gears[r[1]]["kind"] == "ring"]
+        if not rings or k in out:
+            continue
+        others = [gears[r[1]]["axis"] for r in comp if r[0] == "gear" and gears[r[1]]["kind"] != "ring"]
+        hangs = any(L.above.get(L.carrier_of_axis.get(ax), False) for ax in others)
+        out[k] = "bottom" if hangs else "top"
+    return out
 
 
 def _all_slabs(L: Layout) -> list:
@@ -294,9 +344,10 @@ def _all_slabs(L: Layout) -> list:
     return out
 
 
-def _fixed_edges(L: Layout, design: dict, where: dict) -> set:
-    """A carrier's plate is below every slab of the links turning on its held axes, and below its
-    bevel sets (the post rises from the plate); a plate on a bevel partner axis does not exist."""
+def _fixed_edges(L: Layout, design: dict, where: dict, above: dict) -> set:
+    """A carrier's plate is below every slab of the links turning on its held axes (above them
+    all when ``above``), and below its bevel sets (the post rises from the plate); a plate on a
+    bevel partner axis does not exist."""
     edges = set()
     for (lab, link), items in where.items():
         c = L.carrier_of_axis.get(lab)
@@ -304,7 +355,7 @@ def _fixed_edges(L: Layout, design: dict, where: dict) -> set:
             continue
         for it in items:
             if _slab(it) != ("plate", c):
-                edges.add((("plate", c), _slab(it)))
+                edges.add((_slab(it), ("plate", c)) if above.get(c) else (("plate", c), _slab(it)))
     for s_i, s in enumerate(L.bevels):
         if s["carrier"] != L.grm.base:
             edges.add((("plate", s["carrier"]), ("bevel", s_i)))

@@ -16,7 +16,8 @@ from ..model import GRM
 from .geometry import RING_RIM_MODULES, frac, parse_options, shaft_diameter
 from .model import RING_MIN_DIFF
 
-CHECKS = ("undercut", "internal_gears", "centre_distances", "planar_closure", "bevel_cones", "planets", "idlers")
+CHECKS = ("undercut", "internal_gears", "centre_distances", "planar_closure", "mesh_planes", "bevel_cones", "planets",
+          "idlers")
 POS_TOL = 1e-5  # mm: the positions are rounded to 1e-6 mm
 ANG_TOL = 1e-9  # degrees
 
@@ -192,6 +193,7 @@ def physical_checks(grm: GRM, train: dict, design: dict, geometry: dict | None, 
         "internal_gears": _internal_gears(ctx),
         "centre_distances": _centre_distances(ctx),
         "planar_closure": _planar_closure(ctx),
+        "mesh_planes": _mesh_planes(ctx),
         "bevel_cones": _bevel_cones(ctx),
         "planets": _planets(ctx),
         "idlers": _idlers(ctx),
@@ -395,6 +397,37 @@ def _plane_bodies(ctx: _Ctx):
                         return None
                     shafts[c].append(_Body(("s", ax, copy), c, plane, None, q, r, 0.0, (ax, copy)))
     return bodies, mesh, shafts
+
+
+def _mesh_planes(ctx: _Ctx) -> bool:
+    """Gears joined by meshing or by being one shared gear turn in one plane, whichever carriers
+    hold their axes: in one plane an axis line carries at most one external gear and one ring."""
+    for members in _planes(ctx):
+        on: dict = {}
+        for gi in members:
+            g = ctx.gears[gi]
+            on.setdefault(g["axis"], []).append(g["kind"] == "ring")
+        if any(sum(1 for r in v if not r) > 1 or sum(v) > 1 for v in on.values()):
+            return False
+    return True
+
+
+def _planes(ctx: _Ctx) -> list[list[int]]:
+    parent: dict = {}
+
+    def find(x):
+        while parent.setdefault(x, x) != x:
+            x = parent[x]
+        return x
+
+    for p in ctx.pairs:
+        if p["kind"] != "bevel":
+            a, b = p["gears"]
+            parent[find(a)] = find(b)
+    planes: dict = {}
+    for g in list(parent):
+        planes.setdefault(find(g), []).append(g)
+    return [sorted(v) for _k, v in sorted(planes.items())]
 
 
 def _planar_closure(ctx: _Ctx) -> bool:

@@ -145,7 +145,33 @@ def sharings(train: Train, bevel: tuple[bool, ...], opts: Options):
                 opts_here.append([tuple(sorted(b)) for b in part])
         choices.append(opts_here)
     for combo in itertools.product(*choices):
-        yield sorted(b for fam in combo for b in fam)
+        blocks = sorted(b for fam in combo for b in fam)
+        if all(len(bs) <= 2 for bs in plane_axis_blocks(train, bevel, blocks)):
+            yield blocks
+
+
+def plane_axis_blocks(train: Train, bevel: tuple[bool, ...], blocks) -> list[list[int]]:
+    """Gears (blocks) joined by spur meshes turn in one plane: for each plane and axis line with
+    more than one of its gears, their block indices. Two fit only as a ring and a gear inside it;
+    three never (the physical check ``mesh_planes`` says the same of a design)."""
+    block_of = {e: i for i, b in enumerate(blocks) for e in b}
+    uf = list(range(len(blocks)))
+
+    def find(x):
+        while uf[x] != x:
+            uf[x] = uf[uf[x]]
+            x = uf[x]
+        return x
+
+    for p in train.pairs:
+        if not bevel[p.group]:
+            uf[find(block_of[2 * p.index])] = find(block_of[2 * p.index + 1])
+    on: dict = {}
+    for i, b in enumerate(blocks):
+        e = train.ends[b[0]]
+        if not bevel[train.pairs[e.pair].group]:
+            on.setdefault((find(i), e.axis), []).append(i)
+    return [bs for _k, bs in sorted(on.items()) if len(bs) > 1]
 
 
 def _block_ok(train, bevel, part, forced, share, coaxial_ok: bool = True) -> bool:
@@ -259,6 +285,8 @@ class _Model:
         self.ringb = [m.NewBoolVar(f"ring{i}") for i in range(len(self.blocks))]
         for i, rb in enumerate(self.ringb):
             m.Add(self.G[i] >= rmin).OnlyEnforceIf(rb)
+        for i, j in plane_axis_blocks(train, bevel, self.blocks):  # one axis, one plane: a ring and a gear in it
+            m.Add(self.ringb[i] + self.ringb[j] == 1)
         # fewest teeth of a pinion (or idler) meshing a ring of N teeth without involute interference
         self.pinion_min = [min_pinion_teeth(n, opts.pressure_angle) if n > 2 * ADDENDUM else hi + 1 for n in range(hi + 1)]
         # module classes and their modules
