@@ -311,7 +311,7 @@ def stack_order(L: Layout, design: dict) -> Layout:
                                         if web.setdefault(a[1], side) == side:
                                             continue
                                     ok = False
-                if not ok:
+                if not ok or not _webs_reachable(L, design, web, above):
                     continue
                 order = _topo(_all_slabs(L), edges)
                 if order is not None:
@@ -320,6 +320,27 @@ def stack_order(L: Layout, design: dict) -> Layout:
                     L.web = _webs(L, design, web)
                     return L
     raise CadLayoutError("no stacking order: the coaxial shafts would have to pass through one another")
+
+
+def _webs_reachable(L: Layout, design: dict, web: dict, above: dict) -> bool:
+    """A ring's web closes one side of its plane: the shafts and pins of the other gears in it
+    must come from the open side (a web below: their plates above; a web on top: below)."""
+    gears = {g["gear"]: g for g in design.get("gears", [])}
+    for k, side in web.items():
+        comp = L.meshes[k]
+        ring_axes = {gears[r[1]]["axis"] for r in comp if r[0] == "gear" and gears[r[1]]["kind"] == "ring"}
+        for ref in comp:
+            if ref[0] == "gear":
+                lab = gears[ref[1]]["axis"]
+                if lab in ring_axes:
+                    continue
+                c = L.carrier_of_axis.get(lab)
+            else:
+                c = next((p["carrier"] for p in design.get("pairs", []) if tuple(p["pair"]) == ref[1]), None)
+            from_above = c is not None and c != L.grm.base and above.get(c, False)
+            if from_above != (side == "bottom"):
+                return False
+    return True
 
 
 def _webs(L: Layout, design: dict, forced: dict) -> dict:

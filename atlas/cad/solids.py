@@ -169,6 +169,12 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
 
     parts: list = []
     meshes: list = []
+    used: dict = {}
+
+    def uniq(name: str) -> str:  # two like gears of one link in two planes: numbered in build order
+        used[name] = used.get(name, 0) + 1
+        return name if used[name] == 1 else f"{name} #{used[name]}"
+
     top: dict = {}  # (axis, link) -> highest z of that link's solids on the axis
     low: dict = {}
 
@@ -176,17 +182,24 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
         top[(lab, link)] = max(top.get((lab, link), -1e9), zhi)
         low[(lab, link)] = min(low.get((lab, link), 1e9), zlo)
 
-    def bored(solid, lab, link, x, y, zlo, zhi, root_r, name):
+    def hangs(lab) -> bool:  # the axis's tubes hang from a plate above them
+        return L.above.get(L.carrier_of_axis.get(lab), False)
+
+    def bored(solid, lab, link, x, y, zlo, zhi, root_r, name, hub_up=False):
+        """The gear bored for its shaft, with its hub on the side the shaft comes from (or on top,
+        over a ring's web)."""
         b = r_out.get((lab, link), SHAFT_MM)
         if b >= root_r - 0.25:
             raise CadLayoutError(f"{name}: its shaft (radius {b:g} mm) reaches its root circle ({root_r:.3g} mm)")
         hub_r = min(b + max(1.0, 0.5 * (root_r - b)), root_r - 0.25)
-        return solid.fuse(_cyl(hub_r, zlo - HUB_MM, zhi, x, y)) - _cyl(b, zlo - HUB_MM - 1, zhi + 1, x, y)
+        h0, h1 = (zlo, zhi + HUB_MM) if hub_up else (zlo - HUB_MM, zhi)
+        return solid.fuse(_cyl(hub_r, h0, h1, x, y)) - _cyl(b, h0 - 1, h1 + 1, x, y)
 
     # ---- spur mesh planes: the first gear at phase 0, the others meshed to a placed partner
     for k, comp in enumerate(L.meshes):
         slab = ("mesh", k)
-        zb = z0[slab]
+        web_below = L.web.get(k) == "bottom"
+        zb = z0[slab] + (WEB_MM if web_below else 0.0)  # the teeth's lowest face
         objs = {}
         info = {}
         for ref in comp:
@@ -199,6 +212,7 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
                 pl = g["placements"][0]
                 info[ref] = (g, carrier_point(L, pl["carrier"], pl["centre_mm"]), f"idler {ref[1][0]}-{ref[1][1]} no {ref[2] + 1}", None)
         edges = _mesh_edges(pairs, comp)
+        names = {ref: uniq(_name(info[ref])) for ref in comp}
         placed = []
         for ref in comp:
             if ref in objs:
@@ -229,19 +243,21 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
                         raise CadLayoutError(f"gear {b}: py_gearworks meshes it {err:.3g} mm off the design's position")
                     ob.center = np.array([xyb[0], xyb[1], zb])
                     objs[b] = ob
-                    meshes.append((_name(info[a]), _name(info[b]), math.hypot(xyb[0] - xya[0], xyb[1] - xya[1])))
+                    meshes.append((names[a], names[b], math.hypot(xyb[0] - xya[0], xyb[1] - xya[1])))
                     todo.append(b)
         for ref in placed:
             g, xy, link, lab = info[ref]
             m = _frac(g["module"])
             ztop = zb + face(m)
             solid = objs[ref].build_part()
-            name = _name(info[ref])
+            name = names[ref]
             if g["kind"] == "ring":
                 outer = m * (g["teeth"] / 2 + hf + 3.0)
-                web = _cyl(outer, ztop, ztop + WEB_MM, xy[0], xy[1], r_in=r_out[(lab, link)] - 1e-3)
+                w0 = zb - WEB_MM if web_below else ztop
+                web = _cyl(outer, w0, w0 + WEB_MM, xy[0], xy[1], r_in=r_out[(lab, link)] - 1e-3)
                 solid = solid.fuse(web)
-                reach(lab, link, zb, ztop + WEB_MM)
+                # the ring's tube ends at its web: below the teeth, it leaves the plane to what is inside
+                reach(lab, link, w0, w0 + WEB_MM) if web_below else reach(lab, link, zb, w0 + WEB_MM)
             elif lab is None:  # an idler on its carrier's pin
                 carrier = g["placements"][0]["carrier"]
                 root = m * (g["teeth"] / 2 - hf)
@@ -249,13 +265,18 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
                     raise CadLayoutError(f"{name}: its pin reaches its root circle")
                 solid = solid - _cyl(PIN_MM + CLEARANCE_MM, zb - 1, ztop + 1, xy[0], xy[1])
                 plate = ("plate", carrier)
-                pz = z0[plate] + PLATE_MM if plate in z0 else 0.0
-                parts.append(Part(f"link {carrier} pin of {name}", carrier, _cyl(PIN_MM, pz, ztop, xy[0], xy[1]),
+                if L.above.get(carrier):  # the pin hangs from the plate above
+                    pz, p0, p1 = z0[plate], zb, z0[plate]
+                else:
+                    pz = z0[plate] + PLATE_MM if plate in z0 else 0.0
+                    p0, p1 = pz, ztop
+                parts.append(Part(f"link {carrier} pin of {name}", carrier, _cyl(PIN_MM, p0, p1, xy[0], xy[1]),
                                   _colour(carrier, links)))
                 L.__dict__.setdefault("pins", []).append((carrier, xy, pz, ztop))
             else:
-                solid = bored(solid, lab, link, xy[0], xy[1], zb, ztop, m * (g["teeth"] / 2 - hf), name)
-                reach(lab, link, zb - HUB_MM, ztop)
+                up = hangs(lab) or web_below
+                solid = bored(solid, lab, link, xy[0], xy[1], zb, ztop, m * (g["teeth"] / 2 - hf), name, hub_up=up)
+                reach(lab, link, zb - (0.0 if up else HUB_MM), ztop + (HUB_MM if up else 0.0))
             parts.append(Part(name, link, solid, "#999999" if lab is None else _colour(link, links), g))
 
     # ---- bevel sets at their slabs, with their carriers' posts
@@ -268,16 +289,16 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
         x0, y0 = L.xy[ax]
         U = _post_direction(L, s, (x0, y0))
         rot = _rotation_to(U)
+        bnames = {gi: uniq(_gear_name(gear)) for gi, (_s, gear, _d, _l) in bs["gears"].items()}
         for gi, (solid, gear, axis_dir, lab) in bs["gears"].items():
             solid = solid.rotate(_z_axis(), rot).moved(Location((x0, y0, apex_z)))
-            name = _gear_name(gear)
+            name = bnames[gi]
             parts.append(Part(name, gear["link"], solid, _colour(gear["link"], links), gear))
             if lab == ax:
                 lo, hi = bs["extent"][gi]
                 reach(ax, gear["link"], apex_z + lo - HUB_MM, apex_z + hi)
         for a, b in bs["meshes"]:
-            ga, gb = by_gear[a], by_gear[b]
-            meshes.append((_gear_name(ga), _gear_name(gb), None))
+            meshes.append((bnames[a], bnames[b], None))
         posts[s_i] = (U, apex_z, bs)
 
     # ---- shafts and tubes of every link on every vertical axis
@@ -287,10 +308,16 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
         for depth, w in enumerate(order):
             if c == grm.base:
                 start = -PLATE_MM - 2.0 * (depth + 1)  # inner shafts reach lower, to their actuators
+            elif L.above.get(c):  # hanging from the plate above, down to the link's lowest solid
+                start = low.get((lab, w), z0[("plate", c)] - 6.0)
             else:
                 start = z0[("plate", c)]
-            end = top.get((lab, w), start + PLATE_MM + 6.0)
+            if L.above.get(c):
+                end = z0[("plate", c)] + PLATE_MM
+            else:
+                end = top.get((lab, w), start + PLATE_MM + 6.0)
             if ("plate", w) in z0 and L.pivot.get(w) == lab:
+                start = min(start, z0[("plate", w)])
                 end = max(end, z0[("plate", w)] + PLATE_MM)
             parts.append(Part(f"link {w} shaft axis {lab}", w,
                               _cyl(r_out[(lab, w)], start, end, x, y, r_in=r_in[(lab, w)]), _colour(w, links)))
@@ -342,10 +369,6 @@ def build(saved: dict, rank: int = 1, face_width: float | None = None) -> Model:
         for sld in solids:
             plate = plate.fuse(sld)
         parts.append(Part(f"link {c} {'frame' if c == grm.base else 'plate'}", c, plate, _colour(c, links)))
-    names = [p.name for p in parts]
-    if len(set(names)) != len(names):
-        raise CadLayoutError("two solids of one link would have the same name: " + ", ".join(
-            sorted({n for n in names if names.count(n) > 1})))
     return Model(title, parts, meshes, L)
 
 
