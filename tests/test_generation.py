@@ -171,3 +171,35 @@ def test_shards_on_pruned_items_count_every_multiset():
         _recs, st = run_shard(params, n, k, count, with_jump_over=False)
         cand, rep, sing = cand + st.candidates, rep + st.cut_repeated_input, sing + st.cut_singular
     assert (cand, rep, sing) == (kept, whole.cut_repeated_input, whole.cut_singular) == (133, 5170, 3418)
+
+
+def _brute_counts(n, links):
+    """Every multiset of items of width n within the budget, by brute force over the unpruned
+    items, sorted as the stats line counts it: (candidates, repeated direct drive, structurally
+    singular). A multiset holding the direct drive twice counts as repeated whatever its reaches."""
+    budget = links - (n + 1)
+    items = mtl_items(n, budget)
+    dd = next((i for i, it in enumerate(items) if it.item.width == 1 and it.cost == 0), None)
+    kept = rep = sing = 0
+    for idx in _all_multisets(n, items, budget):
+        if idx.count(dd) > 1:
+            rep += 1
+        elif not _hall_ok([s for i in idx for s in items[i].supports], n):
+            sing += 1
+        else:
+            kept += 1
+    return kept, rep, sing
+
+
+@pytest.mark.parametrize("n,links", [(1, 6), (2, 8), (3, 9), (3, 11), (4, 10), (4, 12), (5, 12), (6, 14)])
+@pytest.mark.parametrize("count", [1, 5])
+def test_stats_counts_equal_a_brute_count(n, links, count):
+    """The walk visits only what it keeps and counts the cut multisets from totals: the stats
+    of the shards (pruned items, the completion bound, the cut counts) equal a brute count."""
+    params = Params((n,), links)
+    cand = rep = sing = 0
+    for k in range(count):
+        _recs, st = run_shard(params, n, k, count, with_jump_over=False)
+        cand, rep, sing = cand + st.candidates, rep + st.cut_repeated_input, sing + st.cut_singular
+    assert (cand, rep, sing) == _brute_counts(n, links)
+    assert n == 1 or (rep > 0 and sing > 0)  # (one column: the direct drive at most once)

@@ -1,10 +1,12 @@
 """Stage 2, generation: the candidate stream, multisets of items of total width n within the link
 budget, with the repeated direct drives and the structurally singular multisets cut while they are
-built (``Generator``, ``candidates``); the size of any subtree of the stream without walking it
-(``Completions``), which counts what is cut and balances the shards (``Generator.partition``)."""
+built (``Generator``, ``candidates``), visiting only what is kept; the size of any subtree of the stream
+without walking it (``Completions``), which counts what is cut and balances the shards
+(``Generator.partition``)."""
 from __future__ import annotations
 
 import heapq
+from bisect import bisect_left, bisect_right
 from math import comb
 from typing import Iterator, Sequence
 
@@ -132,7 +134,9 @@ class Generator:
     * ``cut_singular``: the columns' reaches (``ItemInfo.supports``) violate Hall's condition (more
       than t columns confined to joints 1..t), so det A = 0 for every ratio value.
 
-    A cut prefix is counted with the size of its whole subtree (:class:`Completions`)."""
+    The walk never visits what it cuts: a node's children are found per class of items of equal
+    reaches by bisection (:meth:`_moves`), and what is cut is counted from the sizes of the
+    pieces (:class:`Completions`) less what is kept."""
 
     def __init__(self, n: int, items: Sequence[ItemInfo], budget: int, rest: Sequence[float] | None = None):
         self.n, self.items, self.budget = n, items, budget
@@ -141,7 +145,17 @@ class Generator:
         self.costs = [it.cost for it in items]
         self.sups = [it.supports for it in items]
         self.dd = next((i for i, it in enumerate(items) if it.item == DIRECT_DRIVE), -1)
+        # the direct drive is the only item of cost 0, so the first: every other item comes after
+        # it, and a prefix ending in one has no extension repeating the direct drive
+        assert self.dd <= 0, "the direct drive must be the first item"
         self._completions = None
+        # the items by reaches, in index order (so in cost order), the direct drive apart
+        groups: dict[tuple[int, ...], list[int]] = {}
+        for i, sups in enumerate(self.sups):
+            if i != self.dd:
+                groups.setdefault(sups, []).append(i)
+        self._classes = [(sups, idx, [self.costs[i] for i in idx]) for sups, idx in sorted(groups.items())]
+        self._move_memo: dict[tuple[int, ...], list] = {}
         self.cut_repeated_input = 0
         self.cut_singular = 0
 
@@ -155,20 +169,7 @@ class Generator:
         """reach[t] = columns confined to joints 1..t so far; updated in place unless cut."""
         if i == self.dd and prev == self.dd:
             return "repeated_input"
-        sups = self.sups[i]
-        n = self.n
-        lo = min(sups)
-        for t in range(lo, n + 1):
-            add = 0
-            for s in sups:
-                if s <= t:
-                    add += 1
-            if reach[t] + add > t:
-                return "singular"
-        for s in sups:
-            for t in range(s, n + 1):
-                reach[t] += 1
-        return None
+        return "singular" if self._hall_fails(self.sups[i], reach) else None
 
     def _cut(self, why: str, i: int, width: int, cost: int) -> None:
         k = self.completions.count(i, self.n - width, self.budget - cost)
@@ -177,10 +178,58 @@ class Generator:
         else:
             self.cut_singular += k
 
+    def _moves(self, reach: tuple[int, ...]) -> list[tuple[list[int], list[int], tuple[int, ...], float]]:
+        """The item classes (items of equal reaches, the direct drive apart) that a prefix of
+        reaches ``reach`` may take next without violating Hall's condition or the width, each
+        as (indices, their costs, the reaches after it, the cheapest completion after it):
+        made once per reach state, so that a node of the walk finds its children by bisection
+        instead of testing every item."""
+        out = self._move_memo.get(reach)
+        if out is None:
+            out = []
+            n = self.n
+            for cls_sups, idx, costs in self._classes:
+                r = list(reach)
+                if self._hall_fails(cls_sups, r):
+                    continue
+                extra = self.rest[free_joints(r, n)] if self.rest is not None else 0
+                out.append((idx, costs, tuple(r), extra))
+            self._move_memo[reach] = out
+        return out
+
+    def _hall_fails(self, sups: tuple[int, ...], reach: list[int]) -> bool:
+        """Adding columns of these reaches breaks Hall's condition; else ``reach`` is updated."""
+        n = self.n
+        for t in range(min(sups), n + 1):
+            if reach[t] + sum(1 for s in sups if s <= t) > t:
+                return True
+        for s in sups:
+            for t in range(s, n + 1):
+                reach[t] += 1
+        return False
+
+    def _size(self, prefix: tuple[int, ...], width: int, cost: int, lo: int | None, step: int) -> int:
+        """How many multisets of width n within the budget the piece (prefix, lo, step) holds."""
+        comp = self.completions
+        if lo is None:
+            return comp.count(prefix[-1] if prefix else 0, self.n - width, self.budget - cost)
+        total = 0
+        for j in range(lo, len(self.costs), step):
+            c = cost + self.costs[j]
+            if c > self.budget:
+                break
+            total += comp.count(j, self.n - width - self.widths[j], self.budget - c)
+        return total
+
     def subtree(self, prefix: tuple[int, ...] = (), lo: int | None = None, step: int = 1) -> Iterator[tuple[int, ...]]:
         """Every uncut candidate that extends ``prefix`` (a non-decreasing tuple that fits); with
         ``lo``, only those whose next item index is one of lo, lo + step, lo + 2 step, ... (the
-        prefix then is not complete)."""
+        prefix then is not complete).
+
+        The walk visits only what it keeps: every multiset of the piece is either kept or below
+        exactly one cut prefix, and those with a repeated direct drive are below the one prefix
+        (dd, dd), so the structurally singular ones are counted as the piece's size minus the
+        others, once the piece is walked."""
         n = self.n
         reach = [0] * (n + 1)
         width = sum(self.widths[i] for i in prefix)
@@ -201,36 +250,54 @@ class Generator:
                             self._cut(why, j, w, c)
                 return
             prev = i
-        if lo is None:
-            yield from self._rec(list(prefix), prefix[-1] if prefix else 0, width, cost, reach)
+        size = self._size(prefix, width, cost, lo, step)
+        repeated = self.cut_repeated_input
+        kept = 0
+        if width == n and lo is None:
+            walk = iter([tuple(prefix)])
         else:
-            yield from self._rec(list(prefix), lo, width, cost, reach, step)
+            start = lo if lo is not None else (prefix[-1] if prefix else 0)
+            walk = self._rec(list(prefix), start, width, cost, tuple(reach), step if lo is not None else 1)
+        for idx in walk:
+            kept += 1
+            yield idx
+        self.cut_singular += size - kept - (self.cut_repeated_input - repeated)
 
     def _rec(self, chosen, start, width, cost, reach, step=1):
-        n, budget = self.n, self.budget
-        if width == n:
-            yield tuple(chosen)
-            return
-        widths, costs = self.widths, self.costs
+        """The kept extensions of ``chosen`` (width < n) by items from ``start`` on (every
+        ``step``-th); the children are found per item class, by bisection on the class's indices
+        and costs (a child is kept when its cheapest Hall-admissible completion fits)."""
+        n, room = self.n, self.budget - cost
+        dd = self.dd
         prev = chosen[-1] if chosen else -1
-        for i in range(start, len(costs), step):
-            c = cost + costs[i]
-            if c > budget:
-                break
+        kids = []
+        if 0 <= dd and start <= dd and (step == 1 or (dd - start) % step == 0):
+            if prev == dd:  # the direct drive twice: counted whole, never walked
+                self.cut_repeated_input += self.completions.count(dd, n - width - 1, room - self.costs[dd])
+            else:
+                r = list(reach)
+                # no completion bound here: an extension may repeat the direct drive
+                if width + 1 <= n and not self._hall_fails(self.sups[dd], r):
+                    kids.append((dd, tuple(r)))
+        for idx, costs, r, extra in self._moves(reach):
+            j1 = bisect_right(costs, room - extra)
+            if not j1:
+                continue
+            j0 = bisect_left(idx, start)
+            if step == 1:
+                kids.extend((i, r) for i in idx[j0:j1])
+            else:
+                kids.extend((i, r) for i in idx[j0:j1] if (i - start) % step == 0)
+        if len(kids) > 1:
+            kids.sort()
+        widths, costs = self.widths, self.costs
+        for i, r in kids:
             w = width + widths[i]
-            if w > n:
-                continue
-            r = list(reach)
-            why = self._why_cut(prev, i, r)
-            if not why and self.rest is not None and i > self.dd and c + self.rest[free_joints(r, n)] > budget:
-                # no extension fits and is Hall-admissible: all of them are singular (none of
-                # them repeats the direct drive: it comes before item i)
-                why = "singular"
-            if why:
-                self._cut(why, i, w, c)
-                continue
             chosen.append(i)
-            yield from self._rec(chosen, i, w, c, r)
+            if w == n:
+                yield tuple(chosen)
+            else:
+                yield from self._rec(chosen, i, w, cost + costs[i], r)
             chosen.pop()
 
     def children(self, prefix: tuple[int, ...], width: int, cost: int) -> Iterator[tuple[tuple[int, ...], int, int]]:
