@@ -5,6 +5,7 @@ without building them (``item_levels``)."""
 from __future__ import annotations
 
 import json
+from bisect import bisect_right
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Iterator
@@ -70,17 +71,24 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
             for ch, c in _chains(ius, tus, k, cap((k,)), cost):
                 out.append(ItemInfo(Disjointed(ch), c, (k,)))
     if jointed != "none" and n >= 2:
+        # the chains of each length once, cheapest first: the loops below take the ones within
+        # what is left of the budget (a prefix of the list) instead of building them again
+        pre_of = [sorted(_chains(ius, tus, m, budget, cost), key=lambda p: p[1]) for m in range(n)]
+        post_of = [sorted(_chains(tus, tus, k, budget, cost), key=lambda p: p[1]) for k in range(n)]
+        post_costs = [[c for _, c in ps] for ps in post_of]
         for m in range(0, n):
             for ju in jus:
                 cj = cost[ju]
                 if cj > budget:
                     continue
-                pres = sorted(_chains(ius, tus, m, budget - cj, cost), key=lambda p: p[1])
+                pres = pre_of[m]
                 for ku in range(m + 1, n + 1):
                     for kl in range(m + 1, n + 1):
                         if ku == m + 1 and kl == m + 1:
                             continue  # yU and yL would both be primary link m+1
                         top = cap((ku, kl)) - cj
+                        ups, lps = post_of[ku - m - 1], post_of[kl - m - 1]
+                        up_costs, lp_costs = post_costs[ku - m - 1], post_costs[kl - m - 1]
                         for up, cu in pres:
                             if cu > top:
                                 break
@@ -88,8 +96,8 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
                                 rem = top - cu - cl
                                 if rem < 0:
                                     break
-                                for upost, cpu in _chains(tus, tus, ku - m - 1, rem, cost):
-                                    for lpost, cpl in _chains(tus, tus, kl - m - 1, rem - cpu, cost):
+                                for upost, cpu in ups[: bisect_right(up_costs, rem)]:
+                                    for lpost, cpl in lps[: bisect_right(lp_costs, rem - cpu)]:
                                         it = Jointed(m, ju, up, lp, upost, lpost)
                                         out.append(ItemInfo(it, cj + cu + cl + cpu + cpl, (ku, kl)))
     out.sort(key=lambda i: (i.cost, _item_sort(i.item)))
