@@ -73,8 +73,12 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
     if jointed != "none" and n >= 2:
         # the chains of each length once, cheapest first: the loops below take the ones within
         # what is left of the budget (a prefix of the list) instead of building them again
-        pre_of = [sorted(_chains(ius, tus, m, budget, cost), key=lambda p: p[1]) for m in range(n)]
-        post_of = [sorted(_chains(tus, tus, k, budget, cost), key=lambda p: p[1]) for k in range(n)]
+        # (no chain of a pair costs more than the largest cap of a pair less the cheapest JU)
+        most = max((cap((ku, kl)) for ku in range(1, n + 1) for kl in range(1, n + 1) if ku + kl > 2), default=budget)
+        most = min(budget, most) - min((cost[ju] for ju in jus), default=0)
+        most = int(most) if most >= 0 else -1  # (caps are infinite for pairs no multiset holds)
+        pre_of = [sorted(_chains(ius, tus, m, most, cost), key=lambda p: p[1]) for m in range(n)]
+        post_of = [sorted(_chains(tus, tus, k, most, cost), key=lambda p: p[1]) for k in range(n)]
         post_costs = [[c for _, c in ps] for ps in post_of]
         for m in range(0, n):
             for ju in jus:
