@@ -5,12 +5,13 @@ without walking it (``Completions``), which counts what is cut and balances the 
 (``Generator.partition``)."""
 from __future__ import annotations
 
+import copy
 import heapq
 from bisect import bisect_left, bisect_right
 from math import comb
 from typing import Iterator, Sequence
 
-from .items import DIRECT_DRIVE, ItemInfo
+from .items import _INF, DIRECT_DRIVE, ItemInfo, table_of_cheapest
 
 
 class Completions:
@@ -149,15 +150,49 @@ class Generator:
         # it, and a prefix ending in one has no extension repeating the direct drive
         assert self.dd <= 0, "the direct drive must be the first item"
         self._completions = None
-        # the items by reaches, in index order (so in cost order), the direct drive apart
+        # the items by reaches, in index order (so in cost order), the direct drive apart: per
+        # class its indices, its distinct costs and how many of its items cost at most each
         groups: dict[tuple[int, ...], list[int]] = {}
         for i, sups in enumerate(self.sups):
             if i != self.dd:
                 groups.setdefault(sups, []).append(i)
-        self._classes = [(sups, idx, [self.costs[i] for i in idx]) for sups, idx in sorted(groups.items())]
+        self._classes = []
+        for sups, idx in sorted(groups.items()):
+            levels = sorted({self.costs[i] for i in idx})
+            ends = [bisect_right([self.costs[i] for i in idx], c) for c in levels]
+            self._classes.append((sups, idx, levels, ends))
+        self._level_rest = self._tables_by_cost() if rest is not None else None
         self._move_memo: dict[tuple[int, ...], list] = {}
         self.cut_repeated_input = 0
         self.cut_singular = 0
+
+    def sibling(self) -> "Generator":
+        """A generator of the same stream sharing this one's tables, with its own cut counts."""
+        g = copy.copy(self)
+        g.cut_repeated_input = g.cut_singular = 0
+        return g
+
+    def _tables_by_cost(self) -> dict[int, tuple]:
+        """cost c -> the cheapest Hall-admissible completion of each set of joints by items of
+        cost >= c (``table_of_cheapest``), no cheaper than ``rest``: the items after an item of
+        cost c are those, so a prefix ending in it is cut unless its completion fits."""
+        one: dict[int, float] = {}
+        two: dict[tuple[int, int], float] = {}
+        by_cost: dict[int, tuple] = {}
+        order = sorted((i for i in range(len(self.costs)) if i != self.dd), key=lambda i: -self.costs[i])
+        k = 0
+        while k < len(order):
+            c = self.costs[order[k]]
+            while k < len(order) and self.costs[order[k]] == c:
+                i = order[k]
+                sups = self.sups[i]
+                d = one if len(sups) == 1 else two
+                key = sups[0] if len(sups) == 1 else sups
+                d[key] = min(d.get(key, _INF), c)
+                k += 1
+            g = table_of_cheapest(self.n, one, two)
+            by_cost[c] = tuple(max(a, b) for a, b in zip(g, self.rest))
+        return by_cost
 
     @property
     def completions(self) -> Completions:
@@ -178,22 +213,28 @@ class Generator:
         else:
             self.cut_singular += k
 
-    def _moves(self, reach: tuple[int, ...]) -> list[tuple[list[int], list[int], tuple[int, ...], float]]:
+    def _moves(self, reach: tuple[int, ...]) -> list[tuple[list[int], list[float], list[int], tuple[int, ...]]]:
         """The item classes (items of equal reaches, the direct drive apart) that a prefix of
-        reaches ``reach`` may take next without violating Hall's condition or the width, each
-        as (indices, their costs, the reaches after it, the cheapest completion after it):
-        made once per reach state, so that a node of the walk finds its children by bisection
-        instead of testing every item."""
+        reaches ``reach`` may take next without violating Hall's condition or the width, each as
+        (indices, keys, ends, the reaches after it): a child of cost c at a node of cost so far
+        C is kept when it fits with the cheapest completion after it, C + key <= budget, key
+        being c plus that completion's cost (non-decreasing in c); ``ends[j]`` of the class's
+        items cost at most its j-th cost. Made once per reach state, so that a node finds its
+        children by bisection instead of testing every item."""
         out = self._move_memo.get(reach)
         if out is None:
             out = []
             n = self.n
-            for cls_sups, idx, costs in self._classes:
+            for cls_sups, idx, levels, ends in self._classes:
                 r = list(reach)
                 if self._hall_fails(cls_sups, r):
                     continue
-                extra = self.rest[free_joints(r, n)] if self.rest is not None else 0
-                out.append((idx, costs, tuple(r), extra))
+                if self._level_rest is None:
+                    keys = levels
+                else:
+                    free = free_joints(r, n)
+                    keys = [c + self._level_rest[c][free] for c in levels]
+                out.append((idx, keys, ends, tuple(r)))
             self._move_memo[reach] = out
         return out
 
@@ -279,11 +320,11 @@ class Generator:
                 # no completion bound here: an extension may repeat the direct drive
                 if width + 1 <= n and not self._hall_fails(self.sups[dd], r):
                     kids.append((dd, tuple(r)))
-        for idx, costs, r, extra in self._moves(reach):
-            j1 = bisect_right(costs, room - extra)
-            if not j1:
+        for idx, keys, ends, r in self._moves(reach):
+            t = bisect_right(keys, room)
+            if not t:
                 continue
-            j0 = bisect_left(idx, start)
+            j1, j0 = ends[t - 1], bisect_left(idx, start)
             if step == 1:
                 kids.extend((i, r) for i in idx[j0:j1])
             else:

@@ -146,6 +146,12 @@ def completion_table(n: int, unit_set: str = "published", jointed: str = "any") 
     column of some item, a pair's other column by a higher joint of T (every matching can be
     built in this order), so the table has 2^n entries and at most n steps each."""
     one, two = _cheapest_per_reach(n, unit_set, jointed)
+    return table_of_cheapest(n, one, two)
+
+
+def table_of_cheapest(n: int, one: dict, two: dict) -> tuple:
+    """``completion_table`` from the cheapest item of each reach: {k: cost} for one column
+    reaching joint k, {(kU, kL): cost} for a jointed pair (missing reaches: no such item)."""
     rows = range(1, n + 1)
     single = {r: min((c for k, c in one.items() if k >= r), default=_INF) for r in rows}
     pair = {

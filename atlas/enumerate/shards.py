@@ -119,6 +119,13 @@ def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> lis
     return out + fine[2 * whole :]
 
 
+@lru_cache(maxsize=8)
+def _generator(n: int, budget: int, units: str, jointed: str) -> Generator:
+    """The walk's tables (item classes, completion bounds, the moves per reach state), once per
+    process: each shard walks a sibling of it."""
+    return Generator(n, _items(n, budget, units, jointed), budget, completion_table(n, units, jointed))
+
+
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True, pack: bool = False):
     """Process the shard_index-th of shard_count disjoint parts of the candidate stream (sets of
     prefixes of balanced subtree sizes: no shard walks another's part).
@@ -139,7 +146,7 @@ def _run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_
     # only must still look at the all-disjointed candidates: their keys are collected, not stored.
     kind = "any" if only else params.jointed
     items = _items(n, budget, params.units, kind)
-    gen = Generator(n, items, budget, completion_table(n, params.units, kind))
+    gen = _generator(n, budget, params.units, kind).sibling()
     recs: dict[str, GRMRecord] = {}
     st = Stats()
     T = st.seconds
