@@ -4,6 +4,7 @@ line of stdout, one JSON object with every figure.
 
     python scripts/bench.py            # the full run (about half an hour on 2 cores)
     python scripts/bench.py --quick    # a reduced run (under a minute), e.g. as a smoke test
+    python scripts/bench.py --reach    # only section 11, the 6-DOF cases against 1563d9e (a few minutes)
 
 What is measured:
 
@@ -50,6 +51,13 @@ What is measured:
    baseline's CPU s over that 11.3) says how much slower this host is than when the baseline
    was rated. The throughput line is given both ways: as measured, and as this ratio
    against 6x (the same as the measured rate times the host factor against 1,500).
+11. reach (``--reach``, alone): ``enumerate`` into SQLite with this code and with
+   --baseline-commit (default 1563d9e in this mode) on --cases (default 6:24,6:25,3:13), the two
+   alternated (the order flips each round), --repeat rounds, best of each by CPU s, and the old
+   over the new CPU s; the exports compared byte for byte, and where they differ, without the
+   entry text (``--fields`` of every column but the graph, the structure matrix and the
+   jump-over: keys, counts, patterns, units and decompositions); and the split (6) on
+   --split-case (default 6:24) for the walk's share of the CPU (the generation stage).
 """
 from __future__ import annotations
 
@@ -71,6 +79,15 @@ TARGETS = {
     "grms_per_s_per_core_3dof": 1500.0,  # end to end into SQLite, 3 DOF up to 13 links
     "jobs2_speedup": 1.8,  # on 3 DOF up to 14 links
 }
+REACH_TARGETS = {
+    "6:25": 2.8,  # old CPU s / new CPU s, at least
+    "3:13": 1.0,  # no slower
+    "walk_share": 0.10,  # the generation stage's share of the split case's CPU, at most
+}
+REACH = dict(cases="6:24,6:25,3:13", baseline_commit="1563d9e", repeat=1, split_case="6:24")
+# every record field but those holding entry text (graph, structure matrix, jump-over conditions)
+NO_TEXT_FIELDS = "key,dof,links,jointed,jump_over_capable,pattern,units,decompositions"
+
 # the baseline as the target was set against it: 3481a76, 3 DOF up to 12 links, 2,830 GRMs in ~11.3 CPU s
 ISSUE_REFERENCE = {"commit": "3481a76", "case": "3:12", "grms": 2830, "cpu_s": 11.3}
 
@@ -271,6 +288,104 @@ def bench_reference(new_case: tuple[int, int], old_case: tuple[int, int], commit
         out["host_factor"] = round(old["cpu_s"] / ref["cpu_s"], 3)
         out["at_issue_host_grms_per_cpu_s"] = round(new["grms_per_cpu_s"] * out["host_factor"], 1)
     return out
+
+
+def bench_reach(cases, commit: str, tmp: Path, repeat: int) -> list[dict]:
+    """Section 11: each case with this code and the baseline commit's, alternated, best of
+    ``repeat`` each by CPU s; the exports of the first round compared (see the docstring)."""
+    code = old_code(commit, tmp)
+    rows = []
+    for dof, links in cases:
+        runs: dict[str, list[dict]] = {"new": [], "old": []}
+        export_state = None
+        for i in range(max(1, repeat)):
+            for who in (("new", "old") if i % 2 == 0 else ("old", "new")):
+                runs[who].append(enumerate_case(dof, links, tmp, code_dir=code if who == "old" else None))
+            new_db, old_db = runs["new"][-1]["db"], runs["old"][-1]["db"]
+            if export_state is None:
+                export_state = compare_exports(new_db, old_db, code)
+            for db in (new_db, old_db):
+                Path(db).unlink(missing_ok=True)
+        new, old = (min(runs[k], key=lambda r: r["cpu_s"]) for k in ("new", "old"))
+        rows.append({
+            "case": f"{dof}:{links}", "commit": commit, "rounds": max(1, repeat),
+            "new_candidates": new["candidates"], "old_candidates": old["candidates"],
+            "new_distinct": new["distinct"], "old_distinct": old["distinct"],
+            "new_cpu_s": new["cpu_s"], "old_cpu_s": old["cpu_s"],
+            "new_cpu_s_runs": [r["cpu_s"] for r in runs["new"]], "old_cpu_s_runs": [r["cpu_s"] for r in runs["old"]],
+            "cpu_ratio": round(old["cpu_s"] / new["cpu_s"], 2), "export": export_state,
+        })
+    return rows
+
+
+def compare_exports(new_db: str, old_db: str, old_dir: Path) -> str:
+    """'identical'; 'differs (entry text)' when only the fields holding entry text differ; else
+    'differs'."""
+    if export(new_db) == export(old_db, old_dir):
+        return "identical"
+    fields = ["--fields", NO_TEXT_FIELDS, "--format", "jsonl"]
+    new = run_cli(["export", "--db", new_db, *fields])["stdout"]
+    old = run_cli(["export", "--db", old_db, *fields], old_dir)["stdout"]
+    return "differs (entry text)" if new == old else "differs"
+
+
+def reach_targets(rows: list[dict], split: dict) -> dict:
+    out = {}
+    by_case = {r["case"]: r for r in rows}
+    for case in ("6:25", "3:13"):
+        r = by_case.get(case)
+        if r:
+            want = REACH_TARGETS[case]
+            same = r["new_distinct"] == r["old_distinct"] and r["new_candidates"] == r["old_candidates"]
+            out[f"cpu_vs_{r['commit']}_{case}"] = {"target": want, "measured": r["cpu_ratio"],
+                                                   "met": r["cpu_ratio"] >= want and same and r["export"] != "differs"}
+    if split:
+        share = split["shares"].get("generation", 0.0)
+        out[f"walk_share_{split['case']}"] = {"target": REACH_TARGETS["walk_share"], "measured": share,
+                                              "met": share <= REACH_TARGETS["walk_share"]}
+    return out
+
+
+def reach_report(res: dict) -> str:
+    m = res["machine"]
+    rows = res["reach"]
+    parts = [f"machine: {m['nproc']} CPUs usable ({m['cpu']}), Python {m['python']}; load average "
+             f"{res['loadavg_start']} at start, {res['loadavg_end']} at end; total {res['total_s']} s"]
+    parts.append(f"\nreach: enumerate -> SQLite, this code (new) and {res['config']['baseline_commit']} (old), alternated, best of "
+                 f"{rows[0]['rounds'] if rows else 0} by CPU s\n" + table(
+                     ["case", "candidates", "distinct", "old CPU s", "new CPU s", "old/new CPU", "export"],
+                     [[r["case"], r["new_candidates"], r["new_distinct"], r["old_cpu_s"], r["new_cpu_s"], f"{r['cpu_ratio']}x",
+                       r["export"]] for r in rows]))
+    sp = res["split"]
+    parts.append(f"\nsplit of the library path on {sp['case']} ({sp['distinct']} GRMs from {sp['candidates']} candidates), CPU s\n" + table(
+        ["stage", "CPU s", "share"], [[k, v, f"{100 * sp['shares'].get(k, 0):.1f}%"] for k, v in sp["stages_s"].items()]
+        + [["total", sp["total_s"], ""]]))
+    trows = [[name, t["target"], t["measured"], "met" if t["met"] else "MISSED"] for name, t in res["targets"].items()]
+    parts.append("\ntargets\n" + table(["target", "wanted", "measured", ""], trows))
+    return "\n".join(parts)
+
+
+def main_reach(args, log) -> int:
+    cfg = dict(REACH)
+    for k in ("cases", "baseline_commit", "repeat", "split_case"):
+        v = getattr(args, k)
+        if v is not None:
+            cfg[k] = v
+    t0 = time.perf_counter()
+    res: dict = {"mode": "reach", "config": cfg, "machine": machine(), "loadavg_start": loadavg()}
+    with tempfile.TemporaryDirectory(prefix="grm-bench-") as d:
+        tmp = Path(d)
+        log(f"bench: reach, {cfg['cases']} against {cfg['baseline_commit']}")
+        res["reach"] = bench_reach(parse_cases(cfg["cases"]), cfg["baseline_commit"], tmp, cfg["repeat"])
+        log(f"bench: per-stage split of the library path on {cfg['split_case']}")
+        (sd, sl), = parse_cases(cfg["split_case"])
+        res["split"] = bench_split(sd, sl, tmp)
+    res["loadavg_end"] = loadavg()
+    res["total_s"] = round(time.perf_counter() - t0, 1)
+    res["targets"] = reach_targets(res["reach"], res["split"])
+    print(reach_report(res))
+    print(json.dumps(res, sort_keys=True))
+    return 0
 
 
 # ------------------------------------------------------------------ 1, 2: throughput and memory
@@ -698,15 +813,23 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline-cases", help="DOF:LINKS,... run with the old code too; empty: skip (full: %s)" % FULL["baseline_cases"])
     ap.add_argument("--baseline-commit", help="the old code's commit (default %s)" % FULL["baseline_commit"])
     ap.add_argument("--reference-case", help="DOF:LINKS of the old code against the largest 3-DOF throughput case (full: %s)" % FULL["reference_case"])
+    ap.add_argument("--reach", action="store_true",
+                    help="only the 6-DOF cases against a baseline commit (section 11; default %s against %s)" % (REACH["cases"], REACH["baseline_commit"]))
+    ap.add_argument("--cases", help="DOF:LINKS,... of --reach (default %s)" % REACH["cases"])
     args = ap.parse_args(argv)
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    if args.reach:
+        return main_reach(args, log)
+    if args.cases is not None:
+        ap.error("--cases goes with --reach")
     cfg = dict(QUICK if args.quick else FULL)
     for k in cfg:
         v = getattr(args, k)
         if v is not None:
             cfg[k] = v
-
-    def log(msg):
-        print(msg, file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
     res: dict = {"mode": "quick" if args.quick else "full", "config": cfg, "machine": machine(), "loadavg_start": loadavg()}

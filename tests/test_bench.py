@@ -129,3 +129,55 @@ def test_bench_reference_alternates_and_normalises_by_the_issue_baseline(bench, 
     cpu = {"new": iter([1.0]), "old": iter([2.0])}
     r = bench.bench_reference((3, 10), (3, 9), "3481a76", tmp_path, 1)
     assert "host_factor" not in r and r["ratio"] > 0
+
+
+def test_bench_reach_runs_both_codes_and_reports_the_targets():
+    """--reach alone: each case with this code and the baseline commit's, alternated, the
+    exports compared, the split's walk share; the last line is the JSON report."""
+    p = subprocess.run(
+        [sys.executable, str(BENCH), "--reach", "--cases", "2:7,3:8", "--split-case", "3:8", "--repeat", "2"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    res = json.loads(lines[-1])
+    assert res["mode"] == "reach" and res["config"]["baseline_commit"] == "1563d9e"
+    assert [r["case"] for r in res["reach"]] == ["2:7", "3:8"]
+    for r in res["reach"]:
+        # the same enumeration by both codes: the counts agree, the exports at most in entry text
+        assert (r["new_candidates"], r["new_distinct"]) == (r["old_candidates"], r["old_distinct"])
+        assert r["new_distinct"] > 0 and r["export"] in ("identical", "differs (entry text)")
+        assert len(r["new_cpu_s_runs"]) == len(r["old_cpu_s_runs"]) == 2
+        assert r["new_cpu_s"] == min(r["new_cpu_s_runs"]) and r["old_cpu_s"] == min(r["old_cpu_s_runs"])
+        assert abs(r["cpu_ratio"] - r["old_cpu_s"] / r["new_cpu_s"]) < 0.01
+    sp = res["split"]
+    assert sp["case"] == "3:8" and 0 <= sp["shares"]["generation"] <= 1
+    assert set(res["targets"]) == {"walk_share_3:8"}  # neither 6:25 nor 3:13 was run
+    assert res["targets"]["walk_share_3:8"]["measured"] == sp["shares"]["generation"]
+    assert "old/new CPU" in "\n".join(lines[:-1])
+
+
+def test_bench_reach_names_what_differs_between_the_exports(bench, monkeypatch, tmp_path):
+    """Exports that differ only in entry text say so; a difference elsewhere is 'differs'."""
+    full = {"new": "A", "old": "B"}
+    monkeypatch.setattr(bench, "export", lambda db, code_dir=None: full[db])
+    for same_fields, want in ((True, "differs (entry text)"), (False, "differs")):
+        seen = []
+
+        def cli(args, code_dir=None, same=same_fields):
+            assert args[:2] == ["export", "--db"] and bench.NO_TEXT_FIELDS in args
+            seen.append(args[2])
+            return {"stdout": "k" if same or args[2] == "new" else "other"}
+
+        monkeypatch.setattr(bench, "run_cli", cli)
+        assert bench.compare_exports("new", "old", tmp_path) == want
+        assert seen == ["new", "old"]
+    full["old"] = "A"
+    assert bench.compare_exports("new", "old", tmp_path) == "identical"
+    t = bench.reach_targets(
+        [{"case": "6:25", "commit": "c", "cpu_ratio": 3.0, "new_distinct": 5, "old_distinct": 5, "new_candidates": 7,
+          "old_candidates": 7, "export": "differs (entry text)"},
+         {"case": "3:13", "commit": "c", "cpu_ratio": 0.9, "new_distinct": 5, "old_distinct": 5, "new_candidates": 7,
+          "old_candidates": 7, "export": "identical"}],
+        {"case": "6:24", "shares": {"generation": 0.05}})
+    assert {k: v["met"] for k, v in t.items()} == {"cpu_vs_c_6:25": True, "cpu_vs_c_3:13": False, "walk_share_6:24": True}
