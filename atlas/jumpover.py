@@ -36,7 +36,7 @@ from functools import lru_cache
 from typing import Iterator, Mapping, Sequence
 
 from .exprs import canonical, parse_number, sample_value, symbol
-from .kinematics import det_numeric
+from .kinematics import PRIME, det_mod, det_numeric, to_mod
 from .lazy import lazy_module
 from .model import GRMError
 from .ratfun import _lex_lead_positive, _negated, _poly_expr, _poly_names, _printed_terms, entry_text, factor_text
@@ -78,6 +78,7 @@ class JumpOver:
 # small helpers
 
 
+@lru_cache(maxsize=1 << 16)  # ratio names recur in every matrix of a run
 def _natural(name: str):
     return tuple((0, int(p), "") if p.isdigit() else (1, 0, p) for p in re.split(r"_", name))
 
@@ -572,6 +573,9 @@ def find_jump_overs_fast(cells, inputs: Sequence[int]) -> list[dict]:
                     den_polys[q] = None
     den_factors = [q for q in den_polys if len(q) > 1]
     names = sorted(names, key=_natural)
+    # each cell as (constant residue, its factors), made once for every condition and witness
+    plans = [[None if x.is_zero() else (x.c.numerator * pow(x.c.denominator, -1, PRIME) % PRIME, tuple(x.f.items()))
+              for x in row] for row in cells]
     out = []
     for r, c in cands:
         polys = [q for q, e in cells[r][c].f.items() if e > 0 and len(q) > 1]
@@ -579,7 +583,7 @@ def find_jump_overs_fast(cells, inputs: Sequence[int]) -> list[dict]:
             ch = _choose_fast(q)
             if ch is None:
                 continue
-            later = _verify_fast(cells, names, den_polys, den_factors, r, c, q, ch)
+            later = _verify_fast(cells, plans, names, den_polys, den_factors, r, c, q, ch)
             if later is None:
                 continue
             x, value, a, b, vpolys = ch
@@ -646,28 +650,23 @@ def _choose_fast(poly):
 
 @lru_cache(maxsize=1 << 16)
 def _sample_mod(name: str, seed: int) -> int:
-    from .kinematics import to_mod
-
     return to_mod(sample_value(name, seed))
 
 
 def _poly_mod(poly, p: dict) -> int:
-    from .kinematics import PRIME
-
     out = 0
     for mono, k in poly:
         t = k
         for name, e in mono:
-            t = t * pow(p[name], e, PRIME)
+            t = t * (p[name] if e == 1 else pow(p[name], e, PRIME))
         out += t
     return out % PRIME
 
 
-def _verify_fast(cells, names, den_polys, den_factors, r, c, f, ch):
+def _verify_fast(cells, plans, names, den_polys, den_factors, r, c, f, ch):
     """_verify for the fast path: the later joints (rows) still driven under f = 0, or None when
-    the condition is inadmissible or useless."""
-    from .kinematics import PRIME, det_mod
-
+    the condition is inadmissible or useless. ``plans``: each cell as (constant residue,
+    factors), None where it is zero."""
     x, _value, a, b, vpolys = ch
     n = len(cells)
     later_candidates = [rr for rr in range(r + 1, n) if not cells[rr][c].is_zero()]
@@ -689,17 +688,22 @@ def _verify_fast(cells, names, den_polys, den_factors, r, c, f, ch):
         if any(v == 0 for v in vals.values()):
             continue
         witnessed = True
+        inv = {q: pow(v, -1, PRIME) for q, v in vals.items()}  # (the denominators: non-zero here)
 
         def value(rr, cc):
-            cell = cells[rr][cc]
-            if cell.is_zero():
+            plan = plans[rr][cc]
+            if plan is None:
                 return 0
-            v = cell.c.numerator * pow(cell.c.denominator, -1, PRIME) % PRIME
-            for q, e in cell.f.items():
-                w = vals[q] if e < 0 else vals.get(q)
-                if w is None:
-                    w = vals[q] = _poly_mod(q, p)
-                v = v * pow(w, e, PRIME) % PRIME  # e < 0: the inverse (w != 0 here)
+            v, factors = plan
+            for q, e in factors:
+                if e < 0:
+                    w = inv[q]
+                    e = -e
+                else:
+                    w = vals.get(q)
+                    if w is None:
+                        w = vals[q] = _poly_mod(q, p)
+                v = v * (w if e == 1 else pow(w, e, PRIME)) % PRIME
             return v
 
         for rr in later_candidates:
