@@ -84,7 +84,7 @@ REACH_TARGETS = {
     "3:13": 1.0,  # no slower
     "walk_share": 0.10,  # the generation stage's share of the split case's CPU, at most
 }
-REACH = dict(cases="6:24,6:25,3:13", baseline_commit="1563d9e", repeat=1, split_case="6:24")
+REACH = dict(cases="6:24,6:25,3:13", baseline_commit="1563d9e", repeat=3, split_case="6:24")
 # every record field but those holding entry text (graph, structure matrix, jump-over conditions)
 NO_TEXT_FIELDS = "key,dof,links,jointed,jump_over_capable,pattern,units,decompositions"
 

@@ -4,7 +4,6 @@ scheduler that runs them (``iter_parts``, ``start_parts``), and the merge into o
 with the run's ``Stats`` (``merge``, ``enumerate_grms``)."""
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import os
 from collections import Counter
@@ -13,6 +12,7 @@ from functools import lru_cache
 from typing import Callable, Iterable, Iterator, Sequence
 
 from ..compose import Disjointed
+from ..jsontext import record_dumps
 from ..runtime import fewer_collections
 from .evaluate import evaluate_candidate
 from .generate import Completions, Generator, _piece_order
@@ -205,7 +205,10 @@ def merge(parts: Iterable[tuple[dict, Stats]]) -> tuple[list[GRMRecord], Stats]:
     found = 0
     for r in out:
         if len(r.decompositions) > 1:  # (most keys have one: no text to make)
-            r.decompositions.sort(key=lambda d: json.dumps(d, sort_keys=True))
+            # the order of their JSON texts with sorted keys; the compact text (record_dumps) sorts
+            # alike: json's spaced text only adds a space after each ',' and ':' outside strings,
+            # at the same places in two texts up to where they first differ
+            r.decompositions.sort(key=record_dumps)
         found += len(r.decompositions)
         total.by_size[(r.dof, r.links, "jointed" if r.jointed else "disjointed")] += 1
     total.stored = len(out)
