@@ -173,12 +173,14 @@ def test_shards_on_pruned_items_count_every_multiset():
     assert (cand, rep, sing) == (kept, whole.cut_repeated_input, whole.cut_singular) == (133, 5170, 3418)
 
 
-def _brute_counts(n, links):
+def _brute_counts(n, links, units="published", jointed="any"):
     """Every multiset of items of width n within the budget, by brute force over the unpruned
     items, sorted as the stats line counts it: (candidates, repeated direct drive, structurally
-    singular). A multiset holding the direct drive twice counts as repeated whatever its reaches."""
+    singular). A multiset holding the direct drive twice counts as repeated whatever its reaches;
+    with --jointed only the all-disjointed multisets are walked (their keys are needed) but are
+    not candidates."""
     budget = links - (n + 1)
-    items = mtl_items(n, budget)
+    items = mtl_items(n, budget, units, "any" if jointed == "only" else jointed)
     dd = next((i for i, it in enumerate(items) if it.item.width == 1 and it.cost == 0), None)
     kept = rep = sing = 0
     for idx in _all_multisets(n, items, budget):
@@ -186,9 +188,17 @@ def _brute_counts(n, links):
             rep += 1
         elif not _hall_ok([s for i in idx for s in items[i].supports], n):
             sing += 1
-        else:
+        elif jointed != "only" or any(items[i].item.width == 2 for i in idx):
             kept += 1
     return kept, rep, sing
+
+
+def _shard_counts(params, n, count):
+    cand = rep = sing = 0
+    for k in range(count):
+        _recs, st = run_shard(params, n, k, count, with_jump_over=False)
+        cand, rep, sing = cand + st.candidates, rep + st.cut_repeated_input, sing + st.cut_singular
+    return cand, rep, sing
 
 
 @pytest.mark.parametrize("n,links", [(1, 6), (2, 8), (3, 9), (3, 11), (4, 10), (4, 12), (5, 12), (6, 14)])
@@ -196,10 +206,13 @@ def _brute_counts(n, links):
 def test_stats_counts_equal_a_brute_count(n, links, count):
     """The walk visits only what it keeps and counts the cut multisets from totals: the stats
     of the shards (pruned items, the completion bound, the cut counts) equal a brute count."""
-    params = Params((n,), links)
-    cand = rep = sing = 0
-    for k in range(count):
-        _recs, st = run_shard(params, n, k, count, with_jump_over=False)
-        cand, rep, sing = cand + st.candidates, rep + st.cut_repeated_input, sing + st.cut_singular
+    cand, rep, sing = _shard_counts(Params((n,), links), n, count)
     assert (cand, rep, sing) == _brute_counts(n, links)
     assert n == 1 or (rep > 0 and sing > 0)  # (one column: the direct drive at most once)
+
+
+@pytest.mark.parametrize("n,links", [(2, 8), (3, 9), (4, 10)])
+@pytest.mark.parametrize("units,jointed", [("extended", "any"), ("published", "none"), ("published", "only")])
+def test_stats_counts_equal_a_brute_count_for_other_streams(n, links, units, jointed):
+    params = Params((n,), links, units, jointed)
+    assert _shard_counts(params, n, 3) == _brute_counts(n, links, units, jointed)
