@@ -123,7 +123,9 @@ def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> lis
 def _generator(n: int, budget: int, units: str, jointed: str) -> Generator:
     """The walk's tables (item classes, completion bounds, the moves per reach state), once per
     process: each shard walks a sibling of it."""
-    return Generator(n, _items(n, budget, units, jointed), budget, completion_table(n, units, jointed))
+    gen = Generator(n, _items(n, budget, units, jointed), budget, completion_table(n, units, jointed))
+    _ = gen.completions  # made now, so that the siblings share it
+    return gen
 
 
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True, pack: bool = False):
