@@ -5,6 +5,7 @@ import gc
 from contextlib import contextmanager
 
 _GC_DEPTH = [0]
+_YOUNG = 1_000_000  # net new containers between young-generation passes in fewer_collections
 
 
 @contextmanager
@@ -13,6 +14,10 @@ def fewer_collections():
     short-lived containers and almost no cycles, and with the default thresholds the collector's
     passes over the long-lived caches took about a tenth of a run (measured: 7.9 against 7.1 CPU s
     on 3 DOF up to 13 links). What exists on entry (modules, caches) is frozen out of the passes.
+    The young generation is collected once a million more containers are alive: a shard's
+    records are written and freed before that, so no pass walks them (measured on 3 DOF up to 13
+    links: the collector's CPU 0.6-0.9 s with 50,000, 0.003 s with a million, the peak RSS the
+    same).
     Nested uses act at the outermost level only; the previous settings come back on exit."""
     if _GC_DEPTH[0]:
         _GC_DEPTH[0] += 1
@@ -25,7 +30,7 @@ def fewer_collections():
     old = gc.get_threshold()
     _GC_DEPTH[0] = 1
     gc.freeze()
-    gc.set_threshold(50_000, 50, 100)
+    gc.set_threshold(_YOUNG, 50, 100)
     try:
         yield
     finally:
@@ -52,7 +57,7 @@ def process_collections():
     imports (sympy, SQLAlchemy) and an enumeration's caches are long-lived objects without cycles
     that each pass sweeps again: measured on 3 DOF up to 13 links, 0.4 CPU s of collector
     passes, 0.1 s of them during the imports and 0.08 s right after the enumeration."""
-    gc.set_threshold(50_000, 50, 100)
+    gc.set_threshold(_YOUNG, 50, 100)
     try:
         yield
     finally:

@@ -18,10 +18,10 @@ def test_fewer_collections_leaves_what_it_made_in_the_oldest_generation(monkeypa
     monkeypatch.setattr(R, "_GC_DEPTH", [0])  # an outermost use, whatever ran before in this process
     old = gc.get_threshold()
     with fewer_collections():
-        assert gc.get_threshold() == (50_000, 50, 100)
+        assert gc.get_threshold() == (R._YOUNG, 50, 100)
         with fewer_collections():  # nested: acts at the outermost level only
             keep = [[i] for i in range(120_000)]
-        assert gc.get_threshold() == (50_000, 50, 100)
+        assert gc.get_threshold() == (R._YOUNG, 50, 100)
     assert gc.get_threshold() == old
     young = {id(o) for g in (0, 1) for o in gc.get_objects(generation=g)}
     assert id(keep) not in young and not any(id(x) in young for x in keep[::1000])
@@ -70,4 +70,4 @@ def test_an_inner_use_closed_after_the_outer_one_leaves_the_counter_at_0(monkeyp
     g.close()  # its exit runs after the outer one's
     assert R._GC_DEPTH == [0]
     with fewer_collections():  # an outermost use again
-        assert gc.get_threshold() == (50_000, 50, 100)
+        assert gc.get_threshold() == (R._YOUNG, 50, 100)
