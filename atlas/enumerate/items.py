@@ -5,6 +5,7 @@ without building them (``item_levels``)."""
 from __future__ import annotations
 
 import json
+from bisect import bisect_right
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Iterator
@@ -70,17 +71,28 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
             for ch, c in _chains(ius, tus, k, cap((k,)), cost):
                 out.append(ItemInfo(Disjointed(ch), c, (k,)))
     if jointed != "none" and n >= 2:
+        # the chains of each length once, cheapest first: the loops below take the ones within
+        # what is left of the budget (a prefix of the list) instead of building them again
+        # (no chain of a pair costs more than the largest cap of a pair less the cheapest JU)
+        most = max((cap((ku, kl)) for ku in range(1, n + 1) for kl in range(1, n + 1) if ku + kl > 2), default=budget)
+        most = min(budget, most) - min((cost[ju] for ju in jus), default=0)
+        most = int(most) if most >= 0 else -1  # (caps are infinite for pairs no multiset holds)
+        pre_of = [sorted(_chains(ius, tus, m, most, cost), key=lambda p: p[1]) for m in range(n)]
+        post_of = [sorted(_chains(tus, tus, k, most, cost), key=lambda p: p[1]) for k in range(n)]
+        post_costs = [[c for _, c in ps] for ps in post_of]
         for m in range(0, n):
             for ju in jus:
                 cj = cost[ju]
                 if cj > budget:
                     continue
-                pres = sorted(_chains(ius, tus, m, budget - cj, cost), key=lambda p: p[1])
+                pres = pre_of[m]
                 for ku in range(m + 1, n + 1):
                     for kl in range(m + 1, n + 1):
                         if ku == m + 1 and kl == m + 1:
                             continue  # yU and yL would both be primary link m+1
                         top = cap((ku, kl)) - cj
+                        ups, lps = post_of[ku - m - 1], post_of[kl - m - 1]
+                        up_costs, lp_costs = post_costs[ku - m - 1], post_costs[kl - m - 1]
                         for up, cu in pres:
                             if cu > top:
                                 break
@@ -88,8 +100,8 @@ def mtl_items(n: int, budget: int, unit_set: str = "published", jointed: str = "
                                 rem = top - cu - cl
                                 if rem < 0:
                                     break
-                                for upost, cpu in _chains(tus, tus, ku - m - 1, rem, cost):
-                                    for lpost, cpl in _chains(tus, tus, kl - m - 1, rem - cpu, cost):
+                                for upost, cpu in ups[: bisect_right(up_costs, rem)]:
+                                    for lpost, cpl in lps[: bisect_right(lp_costs, rem - cpu)]:
                                         it = Jointed(m, ju, up, lp, upost, lpost)
                                         out.append(ItemInfo(it, cj + cu + cl + cpu + cpl, (ku, kl)))
     out.sort(key=lambda i: (i.cost, _item_sort(i.item)))
@@ -134,6 +146,12 @@ def completion_table(n: int, unit_set: str = "published", jointed: str = "any") 
     column of some item, a pair's other column by a higher joint of T (every matching can be
     built in this order), so the table has 2^n entries and at most n steps each."""
     one, two = _cheapest_per_reach(n, unit_set, jointed)
+    return table_of_cheapest(n, one, two)
+
+
+def table_of_cheapest(n: int, one: dict, two: dict) -> tuple:
+    """``completion_table`` from the cheapest item of each reach: {k: cost} for one column
+    reaching joint k, {(kU, kL): cost} for a jointed pair (missing reaches: no such item)."""
     rows = range(1, n + 1)
     single = {r: min((c for k, c in one.items() if k >= r), default=_INF) for r in rows}
     pair = {

@@ -4,7 +4,6 @@ scheduler that runs them (``iter_parts``, ``start_parts``), and the merge into o
 with the run's ``Stats`` (``merge``, ``enumerate_grms``)."""
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import os
 from collections import Counter
@@ -13,6 +12,7 @@ from functools import lru_cache
 from typing import Callable, Iterable, Iterator, Sequence
 
 from ..compose import Disjointed
+from ..jsontext import record_dumps
 from ..runtime import fewer_collections
 from .evaluate import evaluate_candidate
 from .generate import Completions, Generator, _piece_order
@@ -119,6 +119,15 @@ def _partition(n: int, budget: int, units: str, jointed: str, count: int) -> lis
     return out + fine[2 * whole :]
 
 
+@lru_cache(maxsize=8)
+def _generator(n: int, budget: int, units: str, jointed: str) -> Generator:
+    """The walk's tables (item classes, completion bounds, the moves per reach state), once per
+    process: each shard walks a sibling of it."""
+    gen = Generator(n, _items(n, budget, units, jointed), budget, completion_table(n, units, jointed))
+    _ = gen.completions  # made now, so that the siblings share it
+    return gen
+
+
 def run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_jump_over: bool = True, pack: bool = False):
     """Process the shard_index-th of shard_count disjoint parts of the candidate stream (sets of
     prefixes of balanced subtree sizes: no shard walks another's part).
@@ -139,7 +148,7 @@ def _run_shard(params: Params, n: int, shard_index: int, shard_count: int, with_
     # only must still look at the all-disjointed candidates: their keys are collected, not stored.
     kind = "any" if only else params.jointed
     items = _items(n, budget, params.units, kind)
-    gen = Generator(n, items, budget, completion_table(n, params.units, kind))
+    gen = _generator(n, budget, params.units, kind).sibling()
     recs: dict[str, GRMRecord] = {}
     st = Stats()
     T = st.seconds
@@ -198,7 +207,10 @@ def merge(parts: Iterable[tuple[dict, Stats]]) -> tuple[list[GRMRecord], Stats]:
     found = 0
     for r in out:
         if len(r.decompositions) > 1:  # (most keys have one: no text to make)
-            r.decompositions.sort(key=lambda d: json.dumps(d, sort_keys=True))
+            # the order of their JSON texts with sorted keys; the compact text (record_dumps) sorts
+            # alike: json's spaced text only adds a space after each ',' and ':' outside strings,
+            # at the same places in two texts up to where they first differ
+            r.decompositions.sort(key=record_dumps)
         found += len(r.decompositions)
         total.by_size[(r.dof, r.links, "jointed" if r.jointed else "disjointed")] += 1
     total.stored = len(out)
