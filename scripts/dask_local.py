@@ -4,6 +4,9 @@
 two exports byte for byte.
 
     python scripts/dask_local.py [--dof 3] [--max-links 11] [--workers 2] [--keep DIR]
+    python scripts/dask_local.py --dof 6 --max-links 27 --cluster-only --shards 240 --keep DIR
+                                     # a size too large for a local comparison: the cluster's
+                                     # atlas (kept in DIR) and its counts
 
 Prints one JSON line: the scheduler address, wall seconds of the cluster run and of the local run,
 the counts and whether the exports are identical (exit status 1 if they are not). The cluster's
@@ -24,8 +27,11 @@ from pathlib import Path
 
 
 def dask_cli() -> list[str]:
-    exe = shutil.which("dask")
-    return [exe] if exe else [sys.executable, "-m", "distributed.cli.dask_scheduler"]  # pragma: no cover
+    """The `dask` command: on PATH, else beside this interpreter (a virtual environment not
+    activated), else through `python -m dask`."""
+    beside = Path(sys.executable).parent / "dask"
+    exe = shutil.which("dask") or (str(beside) if beside.exists() else None)
+    return [exe] if exe else [sys.executable, "-m", "dask"]  # pragma: no cover
 
 
 def grm(*args) -> subprocess.CompletedProcess:
@@ -48,6 +54,9 @@ def main(argv=None) -> int:
     ap.add_argument("--max-links", type=int, default=11)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep", help="keep the two databases in this folder")
+    ap.add_argument("--shards", type=int, help="shards per DOF (enumerate --shards); the default is enumerate's")
+    ap.add_argument("--cluster-only", action="store_true",
+                    help="enumerate through the cluster only and print its counts (no local run, no export)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="grm-dask-"))
     procs: list[subprocess.Popen] = []
@@ -73,16 +82,28 @@ def main(argv=None) -> int:
                                           stdout=wl, stderr=subprocess.STDOUT))
         wait_for_workers(address, args.workers)
         dbs = {"cluster": tmp / "cluster.sqlite", "local": tmp / "local.sqlite"}
+        if args.cluster_only:
+            dbs = {"cluster": Path(args.keep) / "cluster.sqlite" if args.keep else tmp / "cluster.sqlite"}
+            if args.keep:
+                Path(args.keep).mkdir(parents=True, exist_ok=True)
         out = {"scheduler": address, "workers": args.workers, "dof": args.dof, "max_links": args.max_links}
         exports = {}
         for name, db in dbs.items():
             extra = ["--scheduler", address] if name == "cluster" else []
+            if args.shards:
+                extra += ["--shards", args.shards]
             t0 = time.perf_counter()
             s = json.loads(grm("enumerate", "--dof", args.dof, "--max-links", args.max_links, "--db", db, "-q", "--format", "json", *extra).stdout)
             out[f"{name}_wall_s"] = round(time.perf_counter() - t0, 2)
             out[f"{name}_distinct"] = s["distinct"]
+            if args.cluster_only:
+                out["counts"] = json.loads(grm("counts", "--db", db, "--format", "json").stdout)
+                break
             exports[name] = grm("export", "--db", db, "--format", "json").stdout.encode()
             out[f"{name}_export_sha256"] = hashlib.sha256(exports[name]).hexdigest()
+        if args.cluster_only:
+            print(json.dumps(out, sort_keys=True))
+            return 0
         out["identical_export"] = exports["cluster"] == exports["local"]
         if args.keep:
             Path(args.keep).mkdir(parents=True, exist_ok=True)

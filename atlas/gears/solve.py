@@ -154,6 +154,18 @@ def plane_axis_blocks(train: Train, bevel: tuple[bool, ...], blocks) -> list[lis
     """Gears (blocks) joined by spur meshes turn in one plane: for each plane and axis line with
     more than one of its gears, their block indices. Two fit only as a ring and a gear inside it;
     three never (the physical check ``mesh_planes`` says the same of a design)."""
+    root = _block_roots(train, blocks, bevel)
+    on: dict = {}
+    for i, b in enumerate(blocks):
+        e = train.ends[b[0]]
+        if not bevel[train.pairs[e.pair].group]:
+            on.setdefault((root[i], e.axis), []).append(i)
+    return [bs for _k, bs in sorted(on.items()) if len(bs) > 1]
+
+
+def _block_roots(train: Train, blocks, bevel: tuple[bool, ...] | None = None) -> list[int]:
+    """Each block's class root when the pairs join their two gears (only the spur pairs when
+    ``bevel`` is given): union-find over the blocks."""
     block_of = {e: i for i, b in enumerate(blocks) for e in b}
     uf = list(range(len(blocks)))
 
@@ -164,14 +176,9 @@ def plane_axis_blocks(train: Train, bevel: tuple[bool, ...], blocks) -> list[lis
         return x
 
     for p in train.pairs:
-        if not bevel[p.group]:
+        if bevel is None or not bevel[p.group]:
             uf[find(block_of[2 * p.index])] = find(block_of[2 * p.index + 1])
-    on: dict = {}
-    for i, b in enumerate(blocks):
-        e = train.ends[b[0]]
-        if not bevel[train.pairs[e.pair].group]:
-            on.setdefault((find(i), e.axis), []).append(i)
-    return [bs for _k, bs in sorted(on.items()) if len(bs) > 1]
+    return [find(i) for i in range(len(blocks))]
 
 
 def _block_ok(train, bevel, part, forced, share, coaxial_ok: bool = True) -> bool:
@@ -206,19 +213,9 @@ def _block_ok(train, bevel, part, forced, share, coaxial_ok: bool = True) -> boo
 def _classes(train: Train, blocks) -> list[int]:
     """Module class of each block: the gears of a pair mesh, so they share a module; a shared gear
     joins the classes of its pairs."""
-    block_of = {e: i for i, b in enumerate(blocks) for e in b}
-    uf = list(range(len(blocks)))
-
-    def find(x):
-        while uf[x] != x:
-            uf[x] = uf[uf[x]]
-            x = uf[x]
-        return x
-
-    for p in train.pairs:
-        uf[find(block_of[2 * p.index])] = find(block_of[2 * p.index + 1])
-    roots = sorted({find(i) for i in range(len(blocks))})
-    return [roots.index(find(i)) for i in range(len(blocks))]
+    root = _block_roots(train, blocks)
+    roots = sorted(set(root))
+    return [roots.index(r) for r in root]
 
 
 def _cycles(edges: list[tuple[str, str, int]]) -> list[list[int]]:
