@@ -114,7 +114,7 @@ def test_shard_parts_end_with_half_size_ones(count):
 def test_default_shard_counts():
     p = Params((2, 3), 10)
     assert [(t[1], t[2], t[3]) for t in tasks_for(p, 1)] == [(n, k, 8) for n in (2, 3) for k in range(8)]
-    assert [(t[1], t[2], t[3]) for t in tasks_for(p, 2)] == [(n, k, 18) for n in (2, 3) for k in range(18)]
+    assert [(t[1], t[2], t[3]) for t in tasks_for(p, 2)] == [(n, k, 36) for n in (2, 3) for k in range(36)]
     assert {t[3] for t in tasks_for(p, 2, 5)} == {5}
 
 

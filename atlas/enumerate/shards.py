@@ -220,8 +220,10 @@ def merge(parts: Iterable[tuple[dict, Stats]]) -> tuple[list[GRMRecord], Stats]:
 
 def tasks_for(params: Params, jobs: int = 1, shards: int | None = None, with_jump_over: bool = True, pack: bool = False) -> list[tuple]:
     """Independent shard tasks: (params, dof, shard index, shard count, with_jump_over, pack);
-    ``shards`` per DOF, by default 8 for one job and 9 per job for more (see _partition)."""
-    k = shards or (8 if jobs <= 1 else 9 * jobs)
+    ``shards`` per DOF, by default 8 for one job and 18 per job for more (see _partition): a
+    worker holds one shard's records until they are written, and 6 DOF up to 26 links with two
+    jobs took 2.2 GiB for all processes with 9 shards a job, 1.7 GiB with 18."""
+    k = shards or (8 if jobs <= 1 else 18 * jobs)
     out = []
     for n in params.dofs:
         if params.max_links - (n + 1) < 0:
