@@ -53,6 +53,7 @@ def cad_command(target, example, pattern, jump_over, teeth, modules, pressure_an
     if saved is None:
         if (target is None) == (example is None):
             raise click.UsageError("give a SAVED.json, a KEY or FILE, or --example NAME (one of them)")
+        grm = resolve_grm(target, example, db)  # first: a missing file or key is named as such
         req = {}
         if pattern is None and not jump_over and example is not None:
             req = cad.example_request(example)
@@ -63,7 +64,6 @@ def cad_command(target, example, pattern, jump_over, teeth, modules, pressure_an
                        length=length, teeth=teeth, max_idlers=max_idlers)
         from ..gears.run import run
 
-        grm = resolve_grm(target, example, db)
         label = example or (target if not looks_like_key(target) else key_of(grm))
         progress = NullProgress() if quiet else Progress("cad")
         try:
